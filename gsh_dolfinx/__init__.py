@@ -1,0 +1,6 @@
+"""gsh-dolfinx: Granular Solid Hydrodynamics (Jiang & Liu) in FEniCSx."""
+
+from .params import Parameters, ParameterError
+
+__all__ = ["Parameters", "ParameterError"]
+__version__ = "0.1.0"
