@@ -1,0 +1,5 @@
+"""gmsh builders of the domains the GSH scenes run on; each returns (mesh, cell_tags, facet_tags)."""
+
+from .builders import BOUNDARY, interval, rectangle
+
+__all__ = ["BOUNDARY", "interval", "rectangle"]
