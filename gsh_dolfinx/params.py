@@ -21,19 +21,12 @@ from typing import Any, Mapping
 
 import tomli_w
 
-
-class ParameterError(ValueError):
-    """A parameter is missing, of the wrong type, or out of its allowed range."""
+from .validation import INF, ParameterError, check_all, replace, setting
 
 
 def _p(default: float, symbol: str, unit: str, lo: float, hi: float, doc: str,
        source: str, lo_open: bool = False, hi_open: bool = False) -> Any:
-    return field(default=default, metadata=dict(
-        symbol=symbol, unit=unit, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open,
-        doc=doc, source=source))
-
-
-INF = math.inf
+    return setting(default, doc, lo, hi, lo_open, hi_open, symbol=symbol, unit=unit, source=source)
 
 
 @dataclass(frozen=True)
@@ -107,8 +100,7 @@ class Parameters:
     n_gamma0: float = _p(0.0, "n_gamma0", "-", -5.0, 5.0, "density exponent of gamma0", "paper: none given")
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            _check_range(f.name, getattr(self, f.name), f.metadata)
+        check_all(self)
         self._check_consistency()
 
     # -- derived quantities used by the checks and by the closed forms --
@@ -120,28 +112,25 @@ class Parameters:
     def _check_consistency(self) -> None:
         if not self.rho_lp < self.rho_cp:
             raise ParameterError(
-                f"parameter 'rho_lp' = {self.rho_lp:g} must lie below rho_cp = {self.rho_cp:g} "
+                f"'rho_lp' = {self.rho_lp:g} must lie below rho_cp = {self.rho_cp:g} "
                 f"(allowed: rho_bar < rho_lp < rho_cp)")
         if not self.rho_lp < self.rho_ref < self.rho_cp:
             raise ParameterError(
-                f"parameter 'rho_ref' = {self.rho_ref:g} must lie in the stable elastic range "
+                f"'rho_ref' = {self.rho_ref:g} must lie in the stable elastic range "
                 f"rho_lp < rho_ref < rho_cp = ({self.rho_lp:g}, {self.rho_cp:g})")
         # Critical state inside the Coulomb yield surface, eq. 3b-5: Lambda1/alpha1_bar < sqrt(2B/A).
         Lambda1 = self.lam1 * math.sqrt(self.eta1 / self.gamma1)
         limit = math.sqrt(2.0 * self.B_over_A)
         if Lambda1 > 0.0 and not Lambda1 < limit * self.alpha1_bar:
             raise ParameterError(
-                f"parameter 'alpha1_bar' = {self.alpha1_bar:g} puts the critical state outside the "
+                f"'alpha1_bar' = {self.alpha1_bar:g} puts the critical state outside the "
                 f"Coulomb yield (eq. 3b-5): allowed alpha1_bar > Lambda1/sqrt(2B/A) = "
                 f"{Lambda1 / limit:.6g}")
 
     # -- construction from and to text --
     def replace(self, **changes: float) -> "Parameters":
-        """A copy with some values changed, validated like a new set."""
-        unknown = sorted(set(changes) - set(names()))
-        if unknown:
-            raise ParameterError(f"unknown parameter '{unknown[0]}' (known: {', '.join(names())})")
-        return dataclasses.replace(self, **changes)
+        """A copy with some values changed (numbers or numeric strings), validated like a new set."""
+        return replace(self, changes)
 
     def to_dict(self) -> dict[str, float]:
         """The values as a plain dict (name -> float)."""
@@ -159,7 +148,7 @@ class Parameters:
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> "Parameters":
         """A validated set from the defaults overridden by `values` (numbers or numeric strings)."""
-        return cls().replace(**{k: _as_float(k, v) for k, v in values.items()})
+        return cls().replace(**dict(values))
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "Parameters":
@@ -192,35 +181,3 @@ def markdown_table() -> str:
         rows.append(f"| `{f.name}` | {m['symbol']} | {m['unit']} | {getattr(defaults, f.name):.6g} "
                     f"| {m['doc']} | {m['source']} |")
     return "\n".join(rows) + "\n"
-
-
-def allowed_range(name: str, meta: Mapping[str, Any]) -> str:
-    """Human-readable allowed range, e.g. '0 <= alpha_bar < 1'."""
-    lo, hi = meta["lo"], meta["hi"]
-    left = "" if lo == -INF else f"{lo:g} {'<' if meta['lo_open'] else '<='} "
-    right = "" if hi == INF else f" {'<' if meta['hi_open'] else '<='} {hi:g}"
-    if not left and not right:
-        return f"{name} finite"
-    return f"{left}{name}{right}"
-
-
-def _check_range(name: str, value: Any, meta: Mapping[str, Any]) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"parameter '{name}' = {value!r} must be a number "
-                             f"(allowed: {allowed_range(name, meta)})")
-    lo, hi = meta["lo"], meta["hi"]
-    ok = math.isfinite(value)
-    ok = ok and (value > lo if meta["lo_open"] else value >= lo)
-    ok = ok and (value < hi if meta["hi_open"] else value <= hi)
-    if not ok:
-        raise ParameterError(f"parameter '{name}' = {value!r} is out of range "
-                             f"(allowed: {allowed_range(name, meta)})")
-
-
-def _as_float(name: str, value: Any) -> float:
-    if isinstance(value, bool):
-        raise ParameterError(f"parameter '{name}' = {value!r} must be a number")
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"parameter '{name}' = {value!r} must be a number") from None

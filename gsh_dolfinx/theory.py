@@ -68,6 +68,8 @@ def steady_temperature(v_s: float, v_ll: float, rho: float, p: Parameters) -> fl
     g0 = p.gamma0 * _factor(rho, p, p.n_gamma0)
     g1 = p.gamma1 * _factor(rho, p, p.n_gamma1)
     S = p.eta1 * _factor(rho, p, p.n_eta1) * v_s**2 + p.zeta1 * _factor(rho, p, p.n_zeta1) * v_ll**2
+    if S == 0.0:
+        return 0.0
     return 2.0 * S / (g0 + math.sqrt(g0**2 + 4.0 * g1 * S))
 
 
@@ -122,7 +124,11 @@ def telegraph_roots(q: float, Delta0: float, T_a: float, rho: float, p: Paramete
     c = telegraph_speed(Delta0, T_a, rho, p)
     damping = lam(rho, p) * T_a / 2.0
     root = np.sqrt(complex(c**2 * q**2 - damping**2))
-    return np.array([root - 1j * damping, -root - 1j * damping])
+    if root.real > 0.0:                                   # underdamped: +-root - i damping
+        return np.array([root - 1j * damping, -root - 1j * damping])
+    fast = -1j * damping - root                           # overdamped: no cancellation in the
+    slow = -(c * q) ** 2 / fast if fast != 0 else 0j      # slow root, from the product of roots
+    return np.array([slow, fast])
 
 
 def isotropic_compression(P: float, rho: float, p: Parameters) -> float:

@@ -170,8 +170,6 @@ def test_steady_temperature_limits():
         assert (1 - T / T_q) / mu == approx(1.0, abs=3 * mu + 1e-16 / mu)
 
 
-@pytest.mark.xfail(strict=True, raises=ZeroDivisionError,
-                   reason="theory.steady_temperature divides 0/0 for gamma0 = 0 (allowed) at zero shear")
 def test_steady_temperature_without_linear_relaxation_at_rest():
     p = Parameters().replace(gamma0=0.0)
     assert theory.steady_temperature(0.0, 0.0, p.rho_ref, p) == 0.0
@@ -210,8 +208,6 @@ def _telegraph_setup(pp, T_a, rho=1450.0, Delta0=1e-4):
     return (1 - e["alpha"]) * math.sqrt(A * math.sqrt(Delta0) / rho), e["lambda"] * T_a
 
 
-@pytest.mark.xfail(strict=True, reason="theory.telegraph_roots: slow root by cancellation "
-                   "root - i lambda T/2, relative error eps (lambda T/(c q))^2 when overdamped")
 def test_telegraph_slow_root_in_the_diffusive_limit(pp):
     # Overdamped, c q << lambda T: the slow root is -i c^2 q^2/(g + sqrt(g^2 - c^2 q^2)),
     # g = lambda T/2 (the cancellation-free form of the quadratic's small root), and to
