@@ -116,6 +116,13 @@ class TimeStepper:
         self.stats = StepperStats()
         self._coeffs = None
 
+    def reset(self, t: float = 0.0, dt_prev: float | None = None) -> None:
+        """Restart the clock and counters (the model's state is left as it is)."""
+        self.t, self.dt_prev = t, dt_prev
+        self.stats = StepperStats()
+        self._coeffs = None
+        self.solver.invalidate_jacobian()
+
     # ----- one step -----
     def _prepare(self, dt: float) -> None:
         c, b = self.scheme.coefficients(dt, self.dt_prev)
@@ -213,3 +220,4 @@ class TimeStepper:
                         on_interrupt(self.t, self.stats.steps)
                     raise Interrupted(f"interrupted by signal at t = {self.t:.6g} s "
                                       f"(step {self.stats.steps}); state written")
+

@@ -1,0 +1,90 @@
+"""The `gsh` command: list scenes, print parameters, run a scene (also under mpirun)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from .compat import quiet_jit
+from .params import Parameters, markdown_table
+from .runner import configure, run_scene
+from .scenes import SCENES, fields_and_terms_table
+from .timeint import Interrupted, StepFailure
+from .validation import ParameterError
+
+
+def _settings(pairs: list[str]) -> dict[str, str]:
+    out = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        if not sep or not name:
+            raise ParameterError(f"--set '{pair}' must have the form name=value")
+        out[name.strip()] = value.strip()
+    return out
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of `gsh`."""
+    ap = argparse.ArgumentParser(prog="gsh", description="Granular Solid Hydrodynamics in FEniCSx. "
+                                 "PETSc options for the nonlinear solver pass through with the "
+                                 "prefix -gsh_ (e.g. -gsh_snes_monitor).")
+    sub = ap.add_subparsers(dest="command", required=True)
+    sc = sub.add_parser("scenes", help="list the shipped scenes")
+    sc.add_argument("--markdown", action="store_true", help="print the fields-and-terms table")
+    p = sub.add_parser("params", help="print the default material parameters as TOML")
+    p.add_argument("--markdown", action="store_true", help="print the README table instead")
+    r = sub.add_parser("run", help="run a scene")
+    r.add_argument("scene")
+    r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a scene option or material parameter (repeatable)")
+    r.add_argument("--params", metavar="FILE", help="material parameters from a TOML file")
+    r.add_argument("--out", metavar="DIR", help="output directory (default results/SCENE)")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit code (2 for bad input, 1 for a failed run)."""
+    argv = sys.argv[1:] if argv is None else argv
+    petsc_args = [a for a in argv if a.startswith("-gsh_")]
+    args, rest = parser().parse_known_args([a for a in argv if a not in petsc_args])
+    if rest:      # values of PETSc options follow them
+        petsc_args += rest
+    try:
+        if args.command == "scenes" and args.markdown:
+            print(fields_and_terms_table(), end="")
+            return 0
+        if args.command == "scenes":
+            for name, scene in SCENES.items():
+                print(f"{name:14s} {scene.SUMMARY}")
+            return 0
+        if args.command == "params":
+            print(markdown_table() if args.markdown else Parameters().to_toml(), end="")
+            return 0
+        settings = _settings(args.set)
+        opts = PETSc.Options()
+        for i, a in enumerate(petsc_args):
+            if a.startswith("-"):
+                nxt = petsc_args[i + 1] if i + 1 < len(petsc_args) else None
+                opts[a[1:]] = nxt if (nxt is not None and not nxt.startswith("-")) else ""
+        configure(args.scene, settings, args.params)       # all input checked before anything runs
+    except (ParameterError, ValueError) as err:
+        _error(f"gsh: error: {err}")
+        return 2
+    quiet_jit()
+    try:
+        run_scene(args.scene, settings, args.out, args.params)
+    except StepFailure as err:
+        _error(f"gsh: run stopped: {err}")
+        return 1
+    except Interrupted as err:
+        _error(f"gsh: {err}")
+        return 130
+    return 0
+
+
+def _error(message: str) -> None:
+    if MPI.COMM_WORLD.rank == 0:
+        print(message, file=sys.stderr, flush=True)
