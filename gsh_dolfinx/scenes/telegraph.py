@@ -105,15 +105,21 @@ def plan_mode(q: float, Delta0: float, T_a: float, rho: float, p: Parameters) ->
     return Plan(q, np.array([slow]), 1, 40.0 / abs(fast))
 
 
-def fit_exponentials(a: np.ndarray, dt: float, n_exp: int) -> np.ndarray:
-    """Complex frequencies omega of a(t_n) = sum_k C_k exp(-i omega_k t_n), by linear prediction."""
+def fit_exponentials(a: np.ndarray, dt: float, n_exp: int, stride: int = 1) -> np.ndarray:
+    """Complex frequencies omega of a(t_n) = sum_k C_k exp(-i omega_k t_n), by linear prediction.
+
+    The prediction a_(n+2s) = c1 a_(n+s) + c2 a_n uses every shift n with lag s = stride: a lag
+    with |omega| s dt ~ 0.3 keeps z = exp(-i omega s dt) away from 1, where the roots of the
+    prediction polynomial are ill-conditioned, while every sample still enters the fit.
+    """
+    s = stride
     if n_exp == 1:
-        z = np.array([np.dot(a[1:], a[:-1]) / np.dot(a[:-1], a[:-1])])
+        z = np.array([np.dot(a[s:], a[:-s]) / np.dot(a[:-s], a[:-s])])
     else:
-        A = np.column_stack([a[1:-1], a[:-2]])
-        c1, c2 = np.linalg.lstsq(A, a[2:], rcond=None)[0]
+        A = np.column_stack([a[s:-s], a[:-2 * s]])
+        c1, c2 = np.linalg.lstsq(A, a[2 * s:], rcond=None)[0]
         z = np.roots([1.0, -c1, -c2])
-    return 1j * np.log(z.astype(complex)) / dt
+    return 1j * np.log(z.astype(complex)) / (s * dt)
 
 
 def match(measured: np.ndarray, theory: np.ndarray) -> list[tuple[complex, complex]]:
@@ -134,17 +140,16 @@ def build_model(mesh, facet_tags, opts: Options, p: Parameters, Delta0: float, i
     return GSHModel(spec, s.uses_old_flux, s.uses_history)
 
 
-def measure_modes(opts: Options, p: Parameters, log=print, integrator: str | None = None) -> list[dict]:
+def measure_modes(opts: Options, p: Parameters, log=print, comm: MPI.Comm = MPI.COMM_WORLD) -> list[dict]:
     """Run every T_a with all modes superposed, fit the modal amplitudes, compare with the roots."""
-    comm = MPI.COMM_WORLD
     rho = p.rho_ref
     Delta0 = th.isotropic_compression(opts.pressure, rho, p)
     mesh, _, facets = geometry.interval(comm, opts.length, opts.cells)
     qs = [m * np.pi / opts.length for m in opts.list("modes")]
     eps = opts.amplitude
-    model = build_model(mesh, facets, opts, p, Delta0, integrator or opts.integrator,
+    model = build_model(mesh, facets, opts, p, Delta0, opts.integrator,
                         lambda x: eps * np.sum([np.cos(q * x[0]) for q in qs], axis=0))
-    stepper = TimeStepper(model, scheme(integrator or opts.integrator), progress=False)
+    stepper = TimeStepper(model, scheme(opts.integrator), progress=False)
     x = ufl.SpatialCoordinate(mesh)
     s_xy = ufl.split(model.w)[model.block("strain")]
     amplitude = [integral(s_xy * ufl.cos(q * x[0]), mesh) for q in qs]
@@ -170,7 +175,8 @@ def measure_modes(opts: Options, p: Parameters, log=print, integrator: str | Non
         wall = time.perf_counter() - t0
         for pl, series in zip(plans, samples):
             start = int(np.ceil(pl.skip_time / dt)) + (10 if stepper.scheme.name == "bdf2" else 0)
-            measured = fit_exponentials(np.array(series[start:]), dt, pl.n_exp)
+            stride = max(1, int(0.3 / (max(abs(pl.roots)) * dt)))
+            measured = fit_exponentials(np.array(series[start:]), dt, pl.n_exp, stride)
             for omega_t, omega_m in match(measured, pl.roots):
                 results.append(dict(
                     T_a=T_a, q=pl.q, omega_theory=[omega_t.real, omega_t.imag],
@@ -187,9 +193,8 @@ def regime(omega: complex) -> str:
     return "propagating" if abs(omega.real) > 1e-12 * abs(omega) else "overdamped"
 
 
-def travelling_pulse(opts: Options, p: Parameters, out_dir, log=print) -> dict:
+def travelling_pulse(opts: Options, p: Parameters, out_dir, log=print, comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
     """A Gaussian shear pulse running right: measured speed and decay length against c and 2c/(lambda T_a)."""
-    comm = MPI.COMM_WORLD
     rho, T_a = p.rho_ref, opts.pulse_T_a
     Delta0 = th.isotropic_compression(opts.pressure, rho, p)
     length, width, x0 = 2.0, 0.02, 0.3
