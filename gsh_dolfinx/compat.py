@@ -16,9 +16,18 @@ logging.getLogger("FFCX").setLevel(logging.WARNING)
 logging.getLogger("UFL").setLevel(logging.WARNING)
 
 
+def _below_warning(record: logging.LogRecord) -> bool:
+    return record.levelno >= logging.WARNING
+
+
 def quiet_jit() -> None:
-    """Silence the INFO lines the JIT prints on every compilation."""
-    logging.getLogger().setLevel(logging.WARNING)
+    """Silence the INFO lines the JIT's C build prints on every compilation.
+
+    setuptools resets the root logger's level on each build, so a filter is used.
+    """
+    root = logging.getLogger()
+    if _below_warning not in root.filters:
+        root.addFilter(_below_warning)
 
 
 def form(f: ufl.Form) -> fem.FormMetaClass:
