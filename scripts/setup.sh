@@ -8,8 +8,8 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
 # Everything comes from Debian; pip installs only this project (--no-deps).
-# python3-dev: dolfinx's JIT (ffcx + cffi) compiles C against Python.h, and
-# python3-dolfinx does not pull the headers in with --no-install-recommends.
+# python3-dev: dolfinx's JIT (ffcx + cffi) compiles C against Python.h; today
+# libdolfinx-dev's dependency chain brings it in anyway, listed so it stays so.
 DEB_PACKAGES=(
   python3-dolfinx python3-petsc4py python3-mpi4py python3-gmsh gmsh
   python3-h5py python3-matplotlib python3-scipy python3-pytest python3-tomli-w
