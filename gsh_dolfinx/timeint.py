@@ -5,17 +5,25 @@ Adaptive steps use the difference between the solution and an explicit
 extrapolation of the history (order p) as an estimate of the local error; a step
 whose estimate exceeds the tolerance, or whose Newton solve fails, is rejected and
 retried with a smaller step, a bounded number of times.
+
+A run can be checkpointed (w1, w2, t, step, dt_prev and the error-estimate history)
+every N steps and when SIGINT/SIGTERM arrives; `TimeStepper.read_checkpoint` continues
+it so that the restarted run equals the uninterrupted one to round-off.
 """
 
 from __future__ import annotations
 
 import signal
 import time
-from dataclasses import dataclass, field
-from typing import Callable
+from contextlib import contextmanager, nullcontext
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator
 
 import numpy as np
 from mpi4py import MPI
+
+from dolfinx import fem
 
 from .model import GSHModel
 from .nonlinear import NonlinearSolver, SolveStats
@@ -75,6 +83,19 @@ class StepperStats:
     ksp_its: int = 0
     snes_its_per_step: list = field(default_factory=list)
 
+    def plus(self, other: "StepperStats") -> "StepperStats":
+        """The counts of two runs together."""
+        return StepperStats(self.steps + other.steps, self.rejected + other.rejected,
+                            self.snes_its + other.snes_its, self.ksp_its + other.ksp_its,
+                            self.snes_its_per_step + other.snes_its_per_step)
+
+    def summary(self) -> dict:
+        """The counts as a dict for summary.json (the per-step list reduced to its maximum)."""
+        d = asdict(self)
+        per_step = d.pop("snes_its_per_step")
+        d["max_snes_its_per_step"] = max(per_step, default=0)
+        return d
+
 
 class _Signals:
     """Turns SIGINT/SIGTERM into a flag checked between steps on every rank."""
@@ -99,6 +120,43 @@ class _Signals:
             signal.signal(s, h)
 
 
+@dataclass
+class RunContext:
+    """What a runner asks of every TimeStepper a scene creates: checkpoints, signals, counts."""
+
+    checkpoint: Path | None = None     # where to write checkpoints (None: never)
+    every: int = 0                     # also every N accepted steps (0: only on a signal)
+    signals: _Signals | None = None    # SIGINT/SIGTERM caught for the whole run
+    steppers: list = field(default_factory=list)
+
+    def stats(self) -> dict:
+        """Counts of all registered steppers, summed and per stepper, for summary.json."""
+        each = [s.total_stats() for s in self.steppers]
+        total = StepperStats()
+        for st in each:
+            total = total.plus(st)
+        return dict(total.summary(), steppers=[st.summary() for st in each])
+
+
+_CONTEXT: RunContext | None = None
+
+
+@contextmanager
+def run_context(checkpoint: Path | None = None, every: int = 0) -> Iterator[RunContext]:
+    """Within this block every new TimeStepper registers, checkpoints and honours SIGINT/SIGTERM."""
+    global _CONTEXT
+    if every < 0:
+        raise ValueError(f"checkpoint_every = {every} is out of range (allowed: >= 0)")
+    previous = _CONTEXT
+    with _Signals() as sig:
+        _CONTEXT = RunContext(checkpoint=None if checkpoint is None else Path(checkpoint),
+                              every=every, signals=sig)
+        try:
+            yield _CONTEXT
+        finally:
+            _CONTEXT = previous
+
+
 class TimeStepper:
     """Advances a GSHModel in time with one scheme, fixed or adaptive steps."""
 
@@ -114,14 +172,27 @@ class TimeStepper:
         self.t = 0.0
         self.dt_prev: float | None = None
         self.stats = StepperStats()
+        self.past_stats = StepperStats()        # runs before the last reset()
         self._coeffs = None
+        self._history: list[np.ndarray] = []    # accepted states for the error estimate
+        self._times: list[float] = []
+        self._resume_dt: float | None = None    # next adaptive step of a restored run
+        self.context = _CONTEXT
+        if self.context is not None:
+            self.context.steppers.append(self)
 
     def reset(self, t: float = 0.0, dt_prev: float | None = None) -> None:
         """Restart the clock and counters (the model's state is left as it is)."""
+        self.past_stats = self.past_stats.plus(self.stats)
         self.t, self.dt_prev = t, dt_prev
         self.stats = StepperStats()
         self._coeffs = None
+        self._history, self._times, self._resume_dt = [], [], None
         self.solver.invalidate_jacobian()
+
+    def total_stats(self) -> StepperStats:
+        """Counts over every run of this stepper, including those before reset()."""
+        return self.past_stats.plus(self.stats)
 
     # ----- one step -----
     def _prepare(self, dt: float) -> None:
@@ -172,40 +243,86 @@ class TimeStepper:
         total = self.comm.allreduce(local, op=MPI.SUM)
         return float(np.sqrt(total[0] / max(total[1], 1.0)))
 
+    # ----- checkpoints -----
+    def write_checkpoint(self, path: Path, dt_next: float | None = None) -> None:
+        """Write w1, w2, t, step, dt_prev and the error-estimate history to HDF5 (collective)."""
+        from .output import write_checkpoint
+        functions = {"w1": self.model.w1, "w2": self.model.w2}
+        for i, y in enumerate(self._history):
+            f = fem.Function(self.model.W)
+            f.x.array[:] = y
+            functions[f"history{i}"] = f
+        nan = float("nan")
+        write_checkpoint(Path(path), functions, dict(
+            t=self.t, step=self.stats.steps, dt_prev=nan if self.dt_prev is None else self.dt_prev,
+            dt_next=nan if dt_next is None else dt_next, scheme=self.scheme.name,
+            history_times=np.array(self._times, dtype=float)))
+
+    def read_checkpoint(self, path: Path) -> dict:
+        """Continue from a checkpoint of the same model and scheme (same rank count); its attributes."""
+        from .output import read_checkpoint
+        functions = {"w1": self.model.w1, "w2": self.model.w2}
+        attrs = read_checkpoint(Path(path), functions)
+        if str(attrs["scheme"]) != self.scheme.name:
+            raise ValueError(f"checkpoint '{path}' was written by scheme '{attrs['scheme']}', "
+                             f"this run uses '{self.scheme.name}'")
+        times = [float(x) for x in np.atleast_1d(attrs["history_times"])]
+        history = {f"history{i}": fem.Function(self.model.W) for i in range(len(times))}
+        if history:
+            read_checkpoint(Path(path), history)
+        self.model.w.x.array[:] = self.model.w1.x.array
+        self.t = float(attrs["t"])
+        self.dt_prev = None if np.isnan(attrs["dt_prev"]) else float(attrs["dt_prev"])
+        self.stats = StepperStats(steps=int(attrs["step"]))
+        self._coeffs = None
+        self._history = [history[f"history{i}"].x.array.copy() for i in range(len(times))]
+        self._times = times
+        self._resume_dt = None if np.isnan(attrs["dt_next"]) else float(attrs["dt_next"])
+        self.solver.invalidate_jacobian()
+        return attrs
+
     # ----- a whole run -----
+    def _attempt(self, h: float, adaptive: bool, atol: float, rtol: float, dt_min: float):
+        """Try a step from h, halving on Newton failure and shrinking on a large error estimate."""
+        stats, err = None, 0.0
+        for attempt in range(self.max_reductions + 1):
+            stats = self.try_step(h)
+            err = self.error_estimate(h, self._history, self._times, atol, rtol) if (
+                adaptive and stats.converged) else 0.0
+            if stats.converged and err <= 1.0:
+                return h, stats, err
+            self.stats.rejected += 1
+            if attempt == self.max_reductions:
+                break
+            shrink = 0.5 if not stats.converged else max(0.2, 0.9 * err ** (-1.0 / (self.scheme.order + 1)))
+            if h * shrink < dt_min:
+                break
+            h *= shrink
+        self.model.w.x.array[:] = self.model.w1.x.array   # back to the last good state
+        why = (f"Newton did not converge (SNES reason {stats.reason}, {stats.snes_its} iterations)"
+               if not stats.converged else f"error estimate {err:.3g} above the tolerance")
+        raise StepFailure(f"time step failed at t = {self.t:.6g} s: {why} after {attempt + 1} "
+                          f"attempts down to dt = {h:.3g} s; the last good state is kept")
+
     def run(self, t_end: float, dt: float, on_step: Callable[[float, int], None] | None = None,
             adaptive: bool = False, atol: float = 1e-12, rtol: float = 1e-6,
             dt_min: float = 0.0, dt_max: float = np.inf, on_interrupt: Callable | None = None) -> None:
         """Advance to t_end; on_step(t, step) runs after every accepted step."""
         t_span = t_end - self.t
         eps = 1e-12 * max(abs(t_end), abs(t_span))
-        history = [self.model.w1.x.array.copy()]
-        times = [self.t]
+        if not self._times or self._times[-1] != self.t:     # a fresh start, not a continuation
+            self._history, self._times = [self.model.w1.x.array.copy()], [self.t]
+        if adaptive and self._resume_dt is not None:
+            dt = self._resume_dt
+        self._resume_dt = None
+        ctx = self.context
         last_print = time.perf_counter()
-        with _Signals() as sig:
+        with _Signals() if ctx is None or ctx.signals is None else nullcontext(ctx.signals) as sig:
             while self.t < t_end - eps:
-                h = min(dt, t_end - self.t)
-                for attempt in range(self.max_reductions + 1):
-                    stats = self.try_step(h)
-                    err = self.error_estimate(h, history, times, atol, rtol) if (
-                        adaptive and stats.converged) else 0.0
-                    if stats.converged and err <= 1.0:
-                        break
-                    self.stats.rejected += 1
-                    h *= 0.5 if not stats.converged else max(0.2, 0.9 * err ** (-1.0 / (self.scheme.order + 1)))
-                    if h < dt_min:
-                        break
-                else:
-                    stats = None
-                if stats is None or not stats.converged or (adaptive and err > 1.0):
-                    self.model.w.x.array[:] = self.model.w1.x.array   # back to the last good state
-                    raise StepFailure(
-                        f"time step failed at t = {self.t:.6g} s: Newton did not converge "
-                        f"(SNES reason {stats.reason if stats else 'n/a'}) after "
-                        f"{self.max_reductions} step reductions down to dt = {h:.3g} s")
+                h, stats, err = self._attempt(min(dt, t_end - self.t), adaptive, atol, rtol, dt_min)
                 self.accept(h, stats)
-                history = (history + [self.model.w1.x.array.copy()])[-4:]
-                times = (times + [self.t])[-4:]
+                self._history = (self._history + [self.model.w1.x.array.copy()])[-4:]
+                self._times = (self._times + [self.t])[-4:]
                 if adaptive:
                     grow = 2.0 if err == 0.0 else min(2.0, 0.9 * err ** (-1.0 / (self.scheme.order + 1)))
                     dt = float(np.clip(h * grow, dt_min, dt_max))
@@ -215,9 +332,16 @@ class TimeStepper:
                     last_print = time.perf_counter()
                     self.print(f"  t = {self.t:.4e} s  step {self.stats.steps}  dt = {h:.3e} s  "
                                f"SNES its {stats.snes_its}")
+                if ctx is not None and ctx.checkpoint is not None and ctx.every \
+                        and self.stats.steps % ctx.every == 0:
+                    self.write_checkpoint(ctx.checkpoint, dt if adaptive else None)
                 if self.comm.allreduce(sig.raised, op=MPI.MAX):
+                    where = "no checkpoint"
+                    if ctx is not None and ctx.checkpoint is not None:
+                        self.write_checkpoint(ctx.checkpoint, dt if adaptive else None)
+                        where = f"checkpoint {ctx.checkpoint}"
                     if on_interrupt is not None:
                         on_interrupt(self.t, self.stats.steps)
                     raise Interrupted(f"interrupted by signal at t = {self.t:.6g} s "
-                                      f"(step {self.stats.steps}); state written")
+                                      f"(step {self.stats.steps}); state written ({where})")
 
