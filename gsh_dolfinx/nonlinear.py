@@ -4,6 +4,18 @@ Options can be overridden under the prefix `gsh_` (e.g. `-gsh_snes_rtol 1e-12`,
 `-gsh_ksp_type gmres -gsh_pc_type hypre`). When the residual is linear in the
 unknowns the Jacobian is assembled once and its LU factorisation reused, and SNES
 does a single linear solve per step (`ksponly`).
+
+Bounds: `bound_below(dofs, 0.0)` keeps some unknowns (the granular temperature) from
+going negative. SNES then solves the variational inequality T_g >= 0 with the
+reduced-space active-set Newton method `vinewtonrsls`: where the unconstrained
+Newton step would make T_g < 0 the bound becomes active and T_g = 0 exactly there
+(the physical elastic limit), instead of a negative temperature or a failed solve.
+`-gsh_snes_type newtonls` on the command line switches the bound off.
+
+The defaults and a caller's `options` are put into PETSc's global options database
+only for the moment of `setFromOptions` and removed again, so one solver's settings
+(e.g. `ksponly` of a linear model) never leak into the next solver of the process;
+what the user gave on the command line stays there and wins.
 """
 
 from __future__ import annotations
@@ -11,12 +23,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import dolfinx.fem.petsc as fem_petsc
+import numpy as np
 from dolfinx import fem
 from petsc4py import PETSc
 
 from .compat import form, petsc_vec
 
 PREFIX = "gsh_"
+VI_TYPE = "vinewtonrsls"
 
 DEFAULTS = {
     "snes_type": "newtonls",
@@ -41,6 +55,14 @@ class SolveStats:
     ksp_its: int
 
 
+def block_dofs(W: fem.FunctionSpace, block: int) -> np.ndarray:
+    """Owned local indices (into the mixed Function's array) of one block of a mixed space."""
+    _, dofs = W.sub(block).collapse()
+    dofs = np.asarray(dofs, dtype=np.int32)
+    n_owned = W.dofmap.index_map.size_local * W.dofmap.index_map_bs
+    return dofs[dofs < n_owned]
+
+
 class NonlinearSolver:
     """SNES on F(w) = 0 with Jacobian dF/dw, one Function for the whole mixed state."""
 
@@ -52,17 +74,51 @@ class NonlinearSolver:
         self.A = fem_petsc.create_matrix(self.a)
         self.x = petsc_vec(w).copy()
         self._jacobian_ready = False
-        opts = PETSc.Options()
-        settings = dict(DEFAULTS, **({"snes_type": "ksponly"} if linear else {}), **(options or {}))
-        for key, value in settings.items():
-            if not opts.hasName(PREFIX + key):       # command-line options win
-                opts[PREFIX + key] = value
+        self._settings = dict(DEFAULTS, **({"snes_type": "ksponly"} if linear else {}), **(options or {}))
+        self.lower: PETSc.Vec | None = None
         self.snes = PETSc.SNES().create(w.function_space.mesh.comm)
         self.snes.setOptionsPrefix(PREFIX)
         self.snes.setFunction(self._residual, self.b)
         self.snes.setJacobian(self._jacobian, self.A)
-        self.snes.setFromOptions()
-        self.snes.getKSP().setFromOptions()
+        self._configure()
+
+    def _configure(self) -> None:
+        """Apply defaults and options under the command line's, without leaving them in the database."""
+        opts = PETSc.Options()
+        inserted = []
+        for key, value in self._settings.items():
+            if not opts.hasName(PREFIX + key):       # command-line options win
+                opts[PREFIX + key] = value
+                inserted.append(PREFIX + key)
+        try:
+            self.snes.setFromOptions()
+            self.snes.getKSP().setFromOptions()
+        finally:
+            for name in inserted:
+                opts.delValue(name)
+
+    def bound_below(self, dofs: np.ndarray, value: float = 0.0) -> bool:
+        """Keep the unknowns at these owned local indices >= value (SNES VI); False if not applied.
+
+        Not applied to a linear (ksponly) solve, nor when the user chose a SNES type on
+        the command line that is not a VI solver.
+        """
+        if self.linear:
+            return False
+        if self.lower is None:
+            if PETSc.Options().hasName(PREFIX + "snes_type"):
+                if not PETSc.Options().getString(PREFIX + "snes_type").startswith("vi"):
+                    return False
+            self._settings["snes_type"] = VI_TYPE
+            self._configure()
+            self.lower = self.x.duplicate()
+            self.lower.set(PETSc.NINFINITY)
+            self.upper = self.x.duplicate()
+            self.upper.set(PETSc.INFINITY)
+        with self.lower.localForm() as lo:
+            lo.array[np.asarray(dofs, dtype=np.int32)] = value
+        self.snes.setVariableBounds(self.lower, self.upper)
+        return True
 
     def _update(self, x: PETSc.Vec) -> None:
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
@@ -94,6 +150,8 @@ class NonlinearSolver:
     def solve(self) -> SolveStats:
         """Solve from the current content of w as initial guess; w holds the result if converged."""
         petsc_vec(self.w).copy(self.x)
+        if self.lower is not None:                 # a VI solver needs a feasible initial guess
+            self.x.pointwiseMax(self.x, self.lower)
         self.snes.solve(None, self.x)
         reason = self.snes.getConvergedReason()
         stats = SolveStats(reason > 0, reason, self.snes.getIterationNumber(),
@@ -101,3 +159,10 @@ class NonlinearSolver:
         if stats.converged:
             self._update(self.x)
         return stats
+
+
+def bound_temperature(solver: NonlinearSolver, model) -> bool:
+    """T_g >= 0 on the solved temperature block of a GSHModel (no-op if T_g is held or linear)."""
+    if "T" not in model.blocks:
+        return False
+    return solver.bound_below(block_dofs(model.W, model.block("T")), 0.0)
