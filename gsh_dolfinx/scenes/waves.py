@@ -1,0 +1,255 @@
+"""Waves scene: quasi-P and quasi-S speeds in a prestressed granular medium (stress-induced anisotropy).
+
+At T_g = 0 (T_a = 0: every thermal term of model.py drops out) GSH is nonlinear
+elasticity with the energy w ~ Delta^2.5 of 2b-2. Small waves about a homogeneous
+prestrain u0 have c^2 = eigenvalues of the acoustic tensor K_imkl(u0) n_m n_l / rho
+(paper, "Elastic Waves"; gsh_dolfinx/acoustics.py). Two independent calculations:
+
+1. acoustic tensor: the UFL Hessian of the energy at u0, for directions n at 0..90
+   degrees from the axis of a uniaxial prestress (axial stress sigma_a along the axis,
+   lateral stress K0 sigma_a across it; u0 solved from pi(u0) = sigma by Newton);
+2. transient: the full GSH model (v_x, v_y, v_z, all five u* components and Delta
+   solved) on a gmsh interval along x, the prestress axis rotated by theta from x,
+   v = 0 at both ends. A standing mode v ~ e_k sin(q x) of each polarisation is started
+   and time-stepped with Crank-Nicolson; the frequency of a_k(t) = int v.e_k sin(q x) dx
+   is fitted (telegraph.fit_exponentials) and mapped back through CN's exactly known
+   phase error, omega = (2/dt) tan(omega_CN dt/2), so what remains is the spatial error.
+
+For an isotropic prestress the speeds c_P, c_S ~ sqrt(sqrt(Delta0)) ~ P^(1/6) follow.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+import geometry
+from .. import acoustics as ac
+from .. import kinematics as kin
+from .. import theory as th
+from ..model import Fields, GSHModel, ModelSpec, VelocityBC
+from ..output import FieldWriter, integral
+from ..params import Parameters
+from ..timeint import TimeStepper, scheme
+from ..validation import ParameterError, check_all, setting
+from .telegraph import fit_exponentials
+
+SUMMARY = "quasi-P and quasi-S speeds against direction under uniaxial prestress; c ~ P^(1/6) (isotropic)"
+FIELDS = Fields(velocity=("x", "y", "z"), shear=tuple(kin.SHEAR_BASIS), compression=True)
+TERMS = frozenset()          # T_a = 0: softening, relaxation, viscosities and P_T all vanish
+POLARISATIONS = ("quasi-P", "quasi-S fast", "quasi-S slow")
+
+
+@dataclass(frozen=True)
+class Options:
+    """Settings of the waves scene (all settable with --set name=value)."""
+
+    axial_stress: float = setting(1e5, "prestress along the axis sigma_a [Pa] (compression > 0)",
+                                  0.0, 1e8, lo_open=True)
+    lateral_ratio: float = setting(0.5, "lateral prestress over axial, K0 = sigma_l/sigma_a", 0.0, 20.0,
+                                   lo_open=True)
+    angles: str = setting("0,30,45,60,90", "comma-separated angles [deg] between axis and x of the "
+                          "transient runs")
+    length: float = setting(1.0, "interval length L [m]; mode q = pi/L", 0.0, lo_open=True)
+    cells: int = setting(24, "cells of the gmsh interval", 2, 100000)
+    degree: int = setting(2, "velocity degree k (strain DG k-1)", 1, 4)
+    steps_per_period: float = setting(40.0, "time steps per period of the quasi-P mode", 8.0, 1e6)
+    periods: float = setting(2.0, "run length in periods of the slowest mode", 0.5, 100.0)
+    amplitude: float = setting(1e-8, "strain amplitude of the excited modes", 0.0, 1e-6, lo_open=True)
+    pressure_min: float = setting(1e3, "smallest isotropic prestress P of the c(P) curve [Pa]", 0.0, 1e9,
+                                  lo_open=True)
+    pressure_max: float = setting(1e6, "largest isotropic prestress P of the c(P) curve [Pa]", 0.0, 1e9,
+                                  lo_open=True)
+    output_every: int = setting(4, "write XDMF fields every N steps", 1, 10**9)
+
+    def __post_init__(self) -> None:
+        check_all(self)
+        try:
+            values = self.angle_list()
+        except ValueError:
+            raise ParameterError(f"'angles' = {self.angles!r} must be a comma-separated list of numbers") from None
+        if not values or any(not (0.0 <= a <= 90.0) for a in values):
+            raise ParameterError(f"'angles' = {self.angles!r}: allowed 0 <= angle <= 90 (at least one)")
+        if not self.pressure_max > self.pressure_min:
+            raise ParameterError(f"'pressure_max' = {self.pressure_max!r} is out of range "
+                                 f"(allowed: pressure_max > pressure_min = {self.pressure_min!r})")
+
+    def angle_list(self) -> list[float]:
+        """The transient angles as floats (degrees)."""
+        return [float(v) for v in self.angles.split(",") if v.strip()]
+
+
+# ----- the prestress -----
+
+def uniaxial_prestrain(axis: np.ndarray, opts: Options, p: Parameters) -> np.ndarray:
+    """Elastic strain of the uniaxial prestress (sigma_a along the axis, K0 sigma_a across); convex or error."""
+    sigma = ac.axial_stress_tensor(axis, opts.axial_stress, opts.lateral_ratio * opts.axial_stress)
+    u0 = ac.prestrain_for_stress(sigma, p.rho_ref, p)
+    if ac.convexity_margin(u0, p.rho_ref, p) <= 0:
+        raise ParameterError(f"'lateral_ratio' = {opts.lateral_ratio!r} puts the prestress outside the "
+                             f"Coulomb yield surface (energy not convex); allowed: closer to 1")
+    return u0
+
+
+def axis_at(theta_deg: float) -> np.ndarray:
+    """Prestress axis at angle theta from x, in the x-y plane (the wave runs along x)."""
+    t = np.radians(theta_deg)
+    return np.array([np.cos(t), np.sin(t), 0.0])
+
+
+# ----- the transient run -----
+
+def build_model(mesh, facets, opts: Options, p: Parameters) -> GSHModel:
+    """GSH at T_a = 0 with all velocity and strain components solved, v = 0 at both ends."""
+    bcs = [VelocityBC(c, geometry.BOUNDARY[side]) for c in FIELDS.velocity for side in ("left", "right")]
+    spec = ModelSpec(mesh=mesh, facet_tags=facets, fields=FIELDS, terms=TERMS, params=p, rho0=p.rho_ref,
+                     Delta0=0.0, T_a=0.0, degree=opts.degree, velocity_bcs=bcs)
+    s = scheme("cn")
+    return GSHModel(spec, s.uses_old_flux, s.uses_history)
+
+
+def set_prestrained_mode(model: GSHModel, u0: np.ndarray, speeds: np.ndarray, pol: np.ndarray,
+                         q: float, eps: float) -> None:
+    """w = homogeneous prestrain u0 with v = sum_k eps c_k e_k sin(q x) (one standing mode per polarisation)."""
+    model.initial_state()
+    strain = np.append(kin.shear_components_of(u0, FIELDS.shear), -np.trace(u0))
+    model.w.sub(model.block("strain")).interpolate(
+        lambda x: np.tile(strain[:, None], (1, x.shape[1])))
+    amp = pol @ (eps * speeds)                       # sum_k eps c_k e_k
+    model.w.sub(model.block("v")).interpolate(lambda x: np.outer(amp, np.sin(q * x[0])))
+    model.w.x.scatter_forward()
+    model.w1.x.array[:] = model.w.x.array
+    model.w2.x.array[:] = model.w.x.array
+
+
+def transient_speeds(theta_deg: float, opts: Options, p: Parameters, comm: MPI.Comm = MPI.COMM_WORLD,
+                     out_dir=None) -> dict:
+    """Speeds of the three polarisations along x with the prestress axis at theta from x, by time stepping."""
+    rho = p.rho_ref
+    u0 = uniaxial_prestrain(axis_at(theta_deg), opts, p)
+    speeds, pol = ac.wave_speeds(ac.energy_point(p).stiffness(u0, rho), np.array([1.0, 0.0, 0.0]), rho)
+    mesh, _, facets = geometry.interval(comm, opts.length, opts.cells)
+    model = build_model(mesh, facets, opts, p)
+    q = np.pi / opts.length
+    set_prestrained_mode(model, u0, speeds, pol, q, opts.amplitude)
+    v = ufl.split(model.w)[model.block("v")]
+    x = ufl.SpatialCoordinate(mesh)
+    probes = [integral(ufl.inner(v, ufl.as_vector(pol[:, k].tolist())) * ufl.sin(q * x[0]), mesh)
+              for k in range(3)]
+    samples = [[a()] for a in probes]
+    writer = None
+    if out_dir is not None:
+        st = model.state(model.w)
+        writer = FieldWriter(mesh, out_dir, {"v": (v, "P1"), "strain": (st.u, "DG0"),
+                                             "stress": (model.total_stress(st), "DG0")})
+        writer.write(0.0)
+
+    def record(t: float, step: int) -> None:
+        for a, store in zip(probes, samples):
+            store.append(a())
+        if writer is not None and step % opts.output_every == 0:
+            writer.write(t)
+    dt = 2 * np.pi / (opts.steps_per_period * speeds[0] * q)
+    n_steps = int(np.ceil(opts.periods * 2 * np.pi / (speeds[-1] * q * dt)))
+    # The homogeneous prestress sigma0 enters every residual entry and cancels between cells only
+    # to round-off, ~1e-16 sigma0 per entry: a relative tolerance on the small wave residual cannot be
+    # met below that floor. An absolute tolerance of 1e-12 sigma_a lies above it and far below the
+    # wave's residual (~ eps c rho q h / dt ~ 1e-2 at eps = 1e-8): one Newton step per time step.
+    stepper = TimeStepper(model, scheme("cn"), progress=False)
+    stepper.solver.snes.setTolerances(atol=1e-12 * opts.axial_stress)   # this SNES only
+    t0 = time.perf_counter()
+    stepper.run(n_steps * dt, dt, on_step=record)      # ends within round-off of n_steps dt
+    wall = time.perf_counter() - t0
+    if stepper.stats.steps != n_steps or stepper.stats.rejected:
+        raise RuntimeError(f"{stepper.stats.steps} steps ({stepper.stats.rejected} rejected) instead of "
+                           f"{n_steps}: the frequency fit needs equal steps")
+    omega_cn = np.array([max(fit_exponentials(np.array(s), dt, 2).real) for s in samples])
+    omega = 2 / dt * np.tan(omega_cn * dt / 2)       # undo CN's phase error exactly (linear system)
+    measured = omega / q
+    return dict(theta_deg=theta_deg, c_acoustic=speeds.tolist(), c_transient=measured.tolist(),
+                c_transient_cn_raw=(omega_cn / q).tolist(),
+                rel_difference=(np.abs(measured - speeds) / speeds).tolist(),
+                polarisations=pol.T.tolist(), steps=stepper.stats.steps, dt=dt, wall_time_s=wall)
+
+
+# ----- the isotropic prestress -----
+
+def isotropic_speeds(pressures: np.ndarray, p: Parameters) -> dict:
+    """c_P and c_S for isotropic prestresses P (acoustic tensor), their log-log slopes, closed-form c_S."""
+    rho = p.rho_ref
+    rows = []
+    for P in pressures:
+        u0 = ac.prestrain_for_stress(P * np.eye(3), rho, p)
+        c, _ = ac.wave_speeds(ac.energy_point(p).stiffness(u0, rho), np.array([1.0, 0.0, 0.0]), rho)
+        rows.append((c[0], c[1], th.quasi_static_shear_speed(-np.trace(u0), rho, p)))
+    cP, cS, cS_closed = map(np.array, zip(*rows))
+    logP = np.log(pressures)
+    return dict(pressures=pressures.tolist(), c_P=cP.tolist(), c_S=cS.tolist(),
+                slope_P=float(np.polyfit(logP, np.log(cP), 1)[0]),
+                slope_S=float(np.polyfit(logP, np.log(cS), 1)[0]),
+                c_S_closed_form_max_rel_error=float(np.max(np.abs(cS - cS_closed) / cS_closed)))
+
+
+# ----- pictures -----
+
+def plot(curve: dict, transient: list[dict], iso: dict, opts: Options, path) -> None:
+    """Left: speeds against angle from the axis (lines acoustic tensor, circles transient). Right: c(P)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    angles, speeds = np.array(curve["angles_deg"]), np.array(curve["speeds"])
+    for k, name in enumerate(POLARISATIONS):
+        ax.plot(angles, speeds[:, k], color=f"C{k}", lw=1.2, ls="-" if k < 2 else "--",
+                label=f"{name}, acoustic tensor")
+        ax.plot([r["theta_deg"] for r in transient], [r["c_transient"][k] for r in transient], "o",
+                color=f"C{k}", mfc="none", label=f"{name}, GSH transient" if k == 0 else None)
+    ax.set(xlabel="angle between wave normal and compression axis [deg]", ylabel="speed [m/s]",
+           title=f"uniaxial prestress {opts.axial_stress:.3g} Pa, K0 = {opts.lateral_ratio:g}")
+    ax.legend(fontsize=8)
+    P = np.array(iso["pressures"])
+    bx.loglog(P, iso["c_P"], "C0o-", ms=3, label=f"c_P (slope {iso['slope_P']:.6f})")
+    bx.loglog(P, iso["c_S"], "C1s-", ms=3, label=f"c_S (slope {iso['slope_S']:.6f})")
+    bx.loglog(P, iso["c_S"][0] * (P / P[0]) ** (1 / 6), "k:", label="P^(1/6)")
+    bx.set(xlabel="isotropic prestress P [Pa]", ylabel="speed [m/s]", title="isotropic prestress: c ~ P^(1/6)")
+    bx.grid(True, which="both", alpha=0.3)
+    bx.legend(fontsize=8)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def run(opts: Options, p: Parameters, out_dir, log=print) -> dict:
+    """The scene: acoustic-tensor speeds against angle, transient runs at some angles, c against P."""
+    rho = p.rho_ref
+    log("waves: quasi-P and quasi-S speeds under uniaxial prestress, acoustic tensor against GSH transient")
+    u_axis = uniaxial_prestrain(np.array([0.0, 0.0, 1.0]), opts, p)
+    fine = np.linspace(0.0, 90.0, 91)
+    curve = dict(angles_deg=fine.tolist(), speeds=ac.speeds_against_angle(u_axis, fine, rho, p).tolist())
+    transient = []
+    for theta in opts.angle_list():
+        sub = out_dir / f"theta_{theta:g}"
+        if MPI.COMM_WORLD.rank == 0:
+            sub.mkdir(parents=True, exist_ok=True)
+        MPI.COMM_WORLD.barrier()
+        r = transient_speeds(theta, opts, p, out_dir=sub)
+        # the same direction in the axis-z frame: rotational invariance of w, an extra check
+        r["c_acoustic_axis_z"] = ac.speeds_against_angle(u_axis, np.array([theta]), rho, p)[0].tolist()
+        transient.append(r)
+        log(f"  theta = {theta:5.1f} deg: c acoustic " + " ".join(f"{c:9.4f}" for c in r["c_acoustic"])
+            + " | transient " + " ".join(f"{c:9.4f}" for c in r["c_transient"])
+            + f" m/s | max rel diff {max(r['rel_difference']):.2e} ({r['steps']} steps, {r['wall_time_s']:.1f} s)")
+    max_diff = max(max(r["rel_difference"]) for r in transient)
+    iso = isotropic_speeds(np.geomspace(opts.pressure_min, opts.pressure_max, 13), p)
+    log(f"isotropic: slope d ln c / d ln P = {iso['slope_P']:.8f} (P), {iso['slope_S']:.8f} (S); 1/6 = "
+        f"{1 / 6:.8f}")
+    log(f"max relative difference transient vs acoustic tensor: {max_diff:.2e}")
+    plot(curve, transient, iso, opts, out_dir / "waves.png")
+    return dict(prestrain_axis_z=u_axis.tolist(), Delta0=float(-np.trace(u_axis)),
+                u_s=float(np.linalg.norm(u_axis - np.trace(u_axis) / 3 * np.eye(3))),
+                acoustic=curve, transient=transient, max_rel_difference=max_diff,
+                anisotropy_P=curve["speeds"][0][0] / curve["speeds"][-1][0], isotropic=iso,
+                fields=sorted(str(pth.relative_to(out_dir)) for pth in out_dir.glob("theta_*/*.xdmf")))
