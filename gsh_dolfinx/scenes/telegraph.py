@@ -61,7 +61,8 @@ class Options:
     pulse_T_a: float = setting(3e-3, "ambient T_a of the pulse run [m^2/s^2]", 0.0, 1.0)
     output_every: int = setting(25, "write XDMF fields of the pulse run every N steps", 1, 10**9)
     study: bool = setting(False, "full work-precision study: be, cn, bdf2 x P1, P2, P3", choices=(True, False))
-    study_levels: int = setting(5, "refinement levels of the study (h and dt halved each)", 2, 10)
+    study_levels: int = setting(5, "time refinements of the study beyond the first three (dt halved each)",
+                                0, 10)
 
     def __post_init__(self) -> None:
         check_all(self)
@@ -264,22 +265,38 @@ def travelling_pulse(opts: Options, p: Parameters, out_dir, log=print, comm: MPI
 # ----- error against run time -----
 
 def work_precision(opts: Options, p: Parameters, integrators: tuple[str, ...], degrees: tuple[int, ...],
-                   levels: int, log=print) -> list[dict]:
-    """Error of one underdamped mode against wall time, refining h and dt together."""
-    T_a, m = 1e-3, 2.0
+                   cells: tuple[int, ...], steps: tuple[float, ...], log=print) -> list[dict]:
+    """Error of one underdamped mode (q = 2 pi/L, T_a = 1e-3) against wall time on a grid of h and dt."""
     rows = []
     for integrator in integrators:
         for degree in degrees:
-            for level in range(levels):
-                o = dataclasses.replace(opts, temperatures=f"{T_a}", modes=f"{m:g}", degree=degree,
-                                        integrator=integrator, cells=4 * 2**level,
-                                        steps_per_period=25.0 * 2**level, periods=2.0)
-                (r,) = measure_modes(o, p, log=lambda *a: None)
-                rows.append(dict(integrator=integrator, degree=degree, h=opts.length / o.cells,
-                                 dt=r["dt"], error=r["rel_error"], wall_time_s=r["wall_time_s"]))
-            log(f"  work-precision {integrator:4s} P{degree}: errors "
-                + " ".join(f"{row['error']:.1e}" for row in rows[-levels:]))
+            for n in cells:
+                for spp in steps:
+                    o = dataclasses.replace(opts, temperatures="1e-3", modes="2", degree=degree,
+                                            integrator=integrator, cells=n, steps_per_period=spp,
+                                            periods=2.0)
+                    (r,) = measure_modes(o, p, log=lambda *a: None)
+                    rows.append(dict(integrator=integrator, degree=degree, h=opts.length / n, dt=r["dt"],
+                                     error=r["rel_error"], wall_time_s=r["wall_time_s"]))
+            best = min(r["error"] for r in rows[-len(cells) * len(steps):])
+            log(f"  work-precision {integrator:4s} P{degree}: smallest error {best:.1e}")
     return rows
+
+
+def pareto(rows: list[dict]) -> list[dict]:
+    """The runs that no other run beats in both error and wall time, by increasing time."""
+    front, best = [], np.inf
+    for r in sorted(rows, key=lambda r: r["wall_time_s"]):
+        if r["error"] < best:
+            front.append(r)
+            best = r["error"]
+    return front
+
+
+def fastest_to(rows: list[dict], target: float) -> dict | None:
+    """The quickest run whose error is at most target."""
+    hits = [r for r in rows if r["error"] <= target]
+    return min(hits, key=lambda r: r["wall_time_s"]) if hits else None
 
 
 # ----- pictures -----
@@ -312,19 +329,23 @@ def plot_dispersion(modes: list[dict], opts: Options, p: Parameters, path) -> No
 
 
 def plot_work_precision(rows: list[dict], path) -> None:
-    """Relative error of omega against wall time, one line per integrator and degree."""
+    """Relative error of omega against wall time: each configuration's best runs (Pareto front)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
     for key in sorted({(r["integrator"], r["degree"]) for r in rows}):
-        pts = sorted((r["wall_time_s"], r["error"]) for r in rows if (r["integrator"], r["degree"]) == key)
-        ax.loglog(*zip(*pts), "o-", label=f"{key[0]}, P{key[1]}")
+        mine = [r for r in rows if (r["integrator"], r["degree"]) == key]
+        ax.loglog([r["wall_time_s"] for r in mine], [r["error"] for r in mine], ".", alpha=0.25,
+                  color=f"C{len(ax.lines) // 2}")
+        front = pareto(mine)
+        ax.loglog([r["wall_time_s"] for r in front], [r["error"] for r in front], "o-",
+                  color=ax.lines[-1].get_color(), label=f"{key[0]}, P{key[1]}/DG{key[1] - 1}")
     ax.set(xlabel="wall time of the time stepping [s]", ylabel="relative error in omega",
-           title="telegraph mode q = 2 pi/L, T_a = 1e-3: error against run time")
+           title="telegraph mode q = 2 pi/L, T_a = 1e-3")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.savefig(path, dpi=120)
+    ax.legend(fontsize=8)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
@@ -350,10 +371,15 @@ def run(opts: Options, p: Parameters, out_dir, log=print) -> dict:
     result = dict(modes=modes, max_rel_error=max_err)
     if opts.pulse:
         result["pulse"] = travelling_pulse(opts, p, out_dir, log)
+    steps = tuple(25.0 * 2**i for i in range(opts.study_levels + 3))
     if opts.study:
-        rows = work_precision(opts, p, ("be", "cn", "bdf2"), (1, 2, 3), opts.study_levels, log)
+        rows = work_precision(opts, p, ("be", "cn", "bdf2"), (1, 2, 3), (4, 8, 16, 32), steps, log)
     else:
-        rows = work_precision(opts, p, (opts.integrator,), (opts.degree,), 3, log)
+        rows = work_precision(opts, p, (opts.integrator,), (opts.degree,), (8, 16), steps[1::2], log)
     plot_work_precision(rows, out_dir / "work_precision.png")
+    for target in (1e-3, 1e-4, 1e-5, 1e-6):
+        best = fastest_to(rows, target)
+        log(f"  fastest to error {target:.0e}: " + (f"{best['integrator']} P{best['degree']}, h = {best['h']:.3g} m, "
+            f"dt = {best['dt']:.2e} s, {best['wall_time_s']:.3f} s" if best else "none of the runs"))
     result["work_precision"] = rows
     return result
