@@ -168,7 +168,7 @@ def measure_modes(opts: Options, p: Parameters, log=print, comm: MPI.Comm = MPI.
         stepper.reset()
         samples = [[a()] for a in amplitude]
 
-        def record(t: float, step: int) -> None:
+        def record(t: float, step: int, samples: list = samples) -> None:
             for a, store in zip(amplitude, samples):
                 store.append(a())
         t0 = time.perf_counter()
