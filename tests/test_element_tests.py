@@ -1,0 +1,194 @@
+"""Homogeneous element tests on one cell against theory.py and an independent scipy ODE integration.
+
+The independent integration below writes the homogeneous GSH equations of GSH_MODEL.md for
+simple shear (u* along the xy basis tensor, v_ll = 0) with plain floats and the closed-form
+stresses of theory.py (2b-2b, C = D = 0), and integrates them with scipy's Radau method. It
+shares no code with the solver except the coefficient formulas of theory.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+from scipy.integrate import solve_ivp
+
+from gsh_dolfinx import elements as el
+from gsh_dolfinx import theory as th
+from gsh_dolfinx.compat import quiet_jit
+from gsh_dolfinx.params import Parameters
+from gsh_dolfinx.scenes import shear
+
+quiet_jit()
+
+
+def quiet(*args, **kwargs) -> None:
+    pass
+
+
+# ----- the independent calculation -----
+
+def shear_ode(gamma_dot: float, p: Parameters, rho: float):
+    """Right-hand side of d/dt (s, Delta, T) for simple shear: s = u*_xy component, 2c-8, 2c-7xx, 2c-4."""
+    v = gamma_dot / math.sqrt(2.0)            # signed v* component along the xy basis tensor
+    fac = (p.rho_cp - rho) / (p.rho_cp - p.rho_ref)
+    eta1, g0, g1 = p.eta1 * fac**p.n_eta1, p.gamma0 * fac**p.n_gamma0, p.gamma1 * fac**p.n_gamma1
+    rho_b = rho * th.b(rho, p)
+
+    def rhs(t, y):
+        s, D, T = y
+        return [(1 - th.alpha(T, rho, p)) * v - th.lam(rho, p) * T * s,
+                th.alpha1(T, rho, p) * s * v - th.lam1(rho, p) * T * D,
+                (eta1 * v**2 - g0 * T - g1 * T**2) / rho_b]
+    return rhs
+
+
+def ode_stresses(y: np.ndarray, gamma_dot: float, p: Parameters, rho: float) -> dict[str, np.ndarray]:
+    """P and sigma_s of 2c-2/2c-2a from the closed-form elastic stresses (theory.py)."""
+    s, D, T = y
+    v = gamma_dot / math.sqrt(2.0)
+    fac = (p.rho_cp - rho) / (p.rho_cp - p.rho_ref)
+    P, sig = [], []
+    for si, Di, Ti in zip(s, D, T):
+        a, a1 = th.alpha(Ti, rho, p), th.alpha1(Ti, rho, p)
+        PD = th.elastic_pressure(Di, abs(si), rho, p)
+        # sigma* along the xy basis tensor: (1-alpha) pi* - alpha1 P_Delta u* - eta_g v*, pi* = -2 A sqrt(Delta) u*
+        comp = -(1 - a) * 2 * th.stiffness_A(rho, p) * math.sqrt(Di) * si - a1 * PD * si \
+            - p.eta1 * fac**p.n_eta1 * Ti * v
+        P.append((1 - a) * PD + th.seismic_pressure(Ti, rho, p))
+        sig.append(abs(comp))
+    return dict(P=np.array(P), sigma_s=np.array(sig))
+
+
+def shear_of(opts: shear.Options, p: Parameters) -> dict:
+    """The solver's monotonic shear history."""
+    return shear.shear_history(opts, p, None, quiet)["series"]
+
+
+# ----- tests -----
+
+@pytest.mark.mpi
+def test_cell_probe_reads_the_isotropic_prestress():
+    """At rest and T_g = 0 the cell holds P = P_Delta = B Delta0^1.5 = the requested pressure, sigma_s = 0."""
+    p = Parameters()
+    model = el.homogeneous_model(MPI.COMM_WORLD, p, el.simple_shear(lambda t: 0.0), 3e4, T0=0.0)
+    cell = el.CellProbe(model)()
+    assert cell["P"] == pytest.approx(3e4, rel=1e-12)        # round-off of Delta0 = (P/B)^(2/3)
+    assert cell["Delta"] == pytest.approx(th.isotropic_compression(3e4, p.rho_ref, p), rel=1e-14)
+    assert cell["sigma_s"] == 0.0 and cell["u_s"] == 0.0 and cell["T_g"] == 0.0
+
+
+def test_simple_shear_kinematics():
+    """v_s = gamma_dot/sqrt 2 for L = [[0, gamma_dot, 0], 0, 0] (GSH_MODEL.md conventions)."""
+    L = el.simple_shear(lambda t: 3.0)(0.0)
+    vstar = 0.5 * (L + L.T) - np.trace(L) / 3 * np.eye(3)
+    assert np.sqrt(np.sum(vstar**2)) == pytest.approx(el.shear_rate(3.0), rel=1e-15)
+    assert el.gamma_dot_of(el.shear_rate(3.0)) == pytest.approx(3.0, rel=1e-15)
+
+
+def test_transient_shear_matches_independent_ode():
+    """The whole transient (T_g rising from 1% of its steady value, u* from 2e-4) against scipy Radau."""
+    p = Parameters()
+    opts = shear.Options(rate=1.0, pressure=2e4, shear0=2e-4, T0_fraction=0.01, strain=0.03,
+                         unload_strain=0.0, strain_step=1e-5, settle=False)
+    series = shear_of(opts, p)
+    rho = p.rho_ref
+    y0 = [opts.shear0, th.isotropic_compression(opts.pressure, rho, p),
+          opts.T0_fraction * th.steady_temperature(el.shear_rate(opts.rate), 0.0, rho, p)]
+    t = series["t"]
+    ref = solve_ivp(shear_ode(opts.rate, p, rho), (0, t[-1]), y0, method="Radau", t_eval=t,
+                    rtol=1e-11, atol=1e-16)
+    stress = ode_stresses(ref.y, opts.rate, p, rho)
+    # BDF2 with a strain step 1e-5 against relaxation strains >= 1/Lambda = 1.3e-3: global error
+    # ~ (Lambda d_eps)^2 ~ 6e-5 at most; measured below 2e-5. Errors relative to the largest value.
+    for name, expected in (("u_xy", ref.y[0]), ("Delta", ref.y[1]), ("T_g", ref.y[2]),
+                           ("P", stress["P"]), ("sigma_s", stress["sigma_s"])):
+        err = np.max(np.abs(series[name] - expected)) / np.max(np.abs(expected))
+        assert err < 1e-4, (name, err)
+
+
+def test_hypoplastic_stress_strain_curve_is_rate_independent():
+    """Rates 10x apart: sigma_s and P against eps_s agree to 1e-3 (measured ~1e-8) in the hypoplastic limit."""
+    # T_alpha and gamma0 far below T_g (>= 1e-5 here), so alpha, alpha1 are saturated and h = 1.
+    p = Parameters().replace(T_alpha=1e-11, gamma0=1e-9)
+    rates = (0.2, 2.0)
+    runs = [shear_of(shear.Options(rate=r, T0_fraction=0.1, strain=0.05, unload_strain=0.0,
+                                   strain_step=5e-5, settle=False), p) for r in rates]
+    grid = np.linspace(0.0, 0.05, 201)
+    for name in ("sigma_s", "P"):
+        a, b = (np.interp(grid, r["eps_s"], r[name]) for r in runs)
+        # relative to the curve's maximum: at eps_s = 0 only the (rate-dependent, 1e-10 relative) viscous stress acts
+        assert np.max(np.abs(a - b)) / np.max(np.abs(b)) < 1e-3, name
+    # The rate-dependent stresses are negligible at the faster rate (closed forms at the critical state):
+    v = el.shear_rate(rates[1])
+    crit = th.critical_state(v, p.rho_ref, p)
+    assert p.eta1 * crit.T_g * v / crit.sigma_s < 1e-6          # viscous eta_g v_s
+    assert th.seismic_pressure(crit.T_g, p.rho_ref, p) / crit.P < 1e-6   # P_T
+    # With the default T_alpha = gamma0/gamma1 = 1e-6 m^2/s^2, rates 1e-3 and 1e-2 /s lie at the
+    # quasi-elastic crossover and the curves differ: the comparison above can fail.
+    q = Parameters()
+    slow = [shear_of(shear.Options(rate=r, T0_fraction=1.0, strain=0.005, unload_strain=0.0,
+                                   strain_step=5e-5, settle=False), q) for r in (1e-3, 1e-2)]
+    a, b = (np.interp(grid * 0.1, r["eps_s"], r["sigma_s"]) for r in slow)
+    assert np.max(np.abs(a - b)) / np.max(np.abs(b)) > 1e-2
+
+
+def test_critical_state_is_independent_of_the_initial_state():
+    """Different Delta0, u*_0 and T_g0 all end in the same critical state (3b-3a), to 1e-6."""
+    p = Parameters()
+    rate = 0.5
+    crit = th.critical_state(el.shear_rate(rate), p.rho_ref, p)
+    ends = []
+    for pressure, shear0, T0_fraction in ((1e4, 0.0, 0.01), (2e5, 1.5e-3, 3.0), (5e4, -1e-3, 0.1)):
+        opts = shear.Options(rate=rate, pressure=pressure, shear0=shear0, T0_fraction=T0_fraction,
+                             strain=0.01, unload_strain=0.0, strain_step=1e-4, settle=True)
+        end = shear.final_state(shear_of(opts, p))
+        errors = el.relative_errors(end, crit)
+        assert max(errors.values()) < 1e-6, (pressure, shear0, errors)
+        ends.append(end)
+    for k in ("T_g", "u_s", "Delta", "P", "sigma_s"):
+        values = [e[k] for e in ends]
+        assert (max(values) - min(values)) / abs(values[0]) < 1e-6, k
+
+
+def loop_residual(series: dict) -> float:
+    """u*_xy after a load/unload cycle back to eps = 0, over its value at the reversal."""
+    i_r = int(np.nonzero(series["leg"] == shear.LOAD)[0][-1])
+    return float(series["u_xy"][-1] / series["u_xy"][i_r])
+
+
+def linear_loop_residual(Lambda: float, E: float) -> float:
+    """The same ratio for ds/deps = +-(1-alpha) - Lambda s from s = 0 (constant T_g): -(1 - exp(-Lambda E))."""
+    return -(1.0 - math.exp(-Lambda * E))
+
+
+def test_quasi_elastic_cycle_retraces_the_path_and_hypoplastic_does_not():
+    """Loading to eps = 1e-4 and back: the residual strain is Lambda-controlled, tiny at T_g ~ v_s^2."""
+    p = Parameters()
+    E = 1e-4
+    ratios = {}
+    for regime, rate in (("quasi-elastic", 1e-7), ("hypoplastic", 1.0)):
+        v_s = el.shear_rate(rate)
+        T = th.steady_temperature(v_s, 0.0, p.rho_ref, p)
+        if regime == "quasi-elastic":
+            assert p.gamma1 * T < 1e-5 * p.gamma0               # T_g = eta1 v_s^2/gamma0: deep in the regime
+        opts = shear.Options(rate=rate, T0_fraction=1.0, strain=E, unload_strain=E, strain_step=E / 400,
+                             settle=False)
+        series = shear_of(opts, p)
+        Lam = el.hypoplastic_Lambda(v_s, p.rho_ref, p)
+        ratios[regime] = loop_residual(series)
+        # BDF2 error in the loop ~ (Lambda d_eps)^2 <= 4e-8 relative; 1e-3 leaves room for the BE restart.
+        assert ratios[regime] == pytest.approx(linear_loop_residual(Lam, E), rel=1e-3), regime
+        # the unloading stress retraces the loading stress to within the same fraction
+        load = series["leg"] == shear.LOAD
+        unload = series["leg"] == shear.UNLOAD
+        unload[np.nonzero(load)[0][-1]] = True             # the unloading branch starts at the reversal
+        back = np.interp(series["eps"][load], series["eps"][unload][::-1], -series["sigma_xy"][unload][::-1])
+        gap = np.max(np.abs(back + series["sigma_xy"][load])) / np.max(series["sigma_s"])
+        if regime == "quasi-elastic":
+            assert gap < 1e-4
+        else:
+            assert gap > 1e-2
+    assert abs(ratios["quasi-elastic"]) < 1e-4 < 0.05 < abs(ratios["hypoplastic"])
