@@ -88,10 +88,14 @@ class Options:
 def uniaxial_prestrain(axis: np.ndarray, opts: Options, p: Parameters) -> np.ndarray:
     """Elastic strain of the uniaxial prestress (sigma_a along the axis, K0 sigma_a across); convex or error."""
     sigma = ac.axial_stress_tensor(axis, opts.axial_stress, opts.lateral_ratio * opts.axial_stress)
-    u0 = ac.prestrain_for_stress(sigma, p.rho_ref, p)
+    outside = ParameterError(f"'lateral_ratio' = {opts.lateral_ratio!r} puts the prestress outside the "
+                             f"Coulomb yield surface (no convex elastic state); allowed: closer to 1")
+    try:
+        u0 = ac.prestrain_for_stress(sigma, p.rho_ref, p)
+    except ParameterError:
+        raise outside from None
     if ac.convexity_margin(u0, p.rho_ref, p) <= 0:
-        raise ParameterError(f"'lateral_ratio' = {opts.lateral_ratio!r} puts the prestress outside the "
-                             f"Coulomb yield surface (energy not convex); allowed: closer to 1")
+        raise outside
     return u0
 
 
@@ -197,20 +201,24 @@ def isotropic_speeds(pressures: np.ndarray, p: Parameters) -> dict:
 # ----- pictures -----
 
 def plot(curve: dict, transient: list[dict], iso: dict, opts: Options, path) -> None:
-    """Left: speeds against angle from the axis (lines acoustic tensor, circles transient). Right: c(P)."""
+    """Speeds against angle from the axis, quasi-P and quasi-S (lines acoustic tensor, circles transient); c(P)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    fig, (ax_p, ax_s, bx) = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
     angles, speeds = np.array(curve["angles_deg"]), np.array(curve["speeds"])
     for k, name in enumerate(POLARISATIONS):
-        ax.plot(angles, speeds[:, k], color=f"C{k}", lw=1.2, ls="-" if k < 2 else "--",
-                label=f"{name}, acoustic tensor")
+        ax = ax_p if k == 0 else ax_s
+        ax.plot(angles, speeds[:, k], color=f"C{k}", lw=1.2, ls="--" if k == 2 else "-", label=name)
         ax.plot([r["theta_deg"] for r in transient], [r["c_transient"][k] for r in transient], "o",
-                color=f"C{k}", mfc="none", label=f"{name}, GSH transient" if k == 0 else None)
-    ax.set(xlabel="angle between wave normal and compression axis [deg]", ylabel="speed [m/s]",
-           title=f"uniaxial prestress {opts.axial_stress:.3g} Pa, K0 = {opts.lateral_ratio:g}")
-    ax.legend(fontsize=8)
+                color=f"C{k}", mfc="none", ms=7)
+    for ax, what in ((ax_p, "quasi-P"), (ax_s, "quasi-S")):
+        ax.set(xlabel="angle between wave normal and compression axis [deg]", ylabel="speed [m/s]",
+               title=f"{what}: lines acoustic tensor, circles GSH run", xticks=range(0, 91, 15))
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"uniaxial prestress: {opts.axial_stress:.3g} Pa along the axis, "
+                 f"{opts.lateral_ratio * opts.axial_stress:.3g} Pa across (K0 = {opts.lateral_ratio:g})")
     P = np.array(iso["pressures"])
     bx.loglog(P, iso["c_P"], "C0o-", ms=3, label=f"c_P (slope {iso['slope_P']:.6f})")
     bx.loglog(P, iso["c_S"], "C1s-", ms=3, label=f"c_S (slope {iso['slope_S']:.6f})")
@@ -218,7 +226,7 @@ def plot(curve: dict, transient: list[dict], iso: dict, opts: Options, path) -> 
     bx.set(xlabel="isotropic prestress P [Pa]", ylabel="speed [m/s]", title="isotropic prestress: c ~ P^(1/6)")
     bx.grid(True, which="both", alpha=0.3)
     bx.legend(fontsize=8)
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
 
 
