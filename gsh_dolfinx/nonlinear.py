@@ -36,7 +36,7 @@ DEFAULTS = {
     "snes_type": "newtonls",
     "snes_linesearch_type": "bt",
     "snes_rtol": 1e-10,
-    "snes_atol": 0.0,
+    "snes_atol": 1e-300,      # > 0 so that an exactly zero residual (a state at rest) is converged
     "snes_stol": 1e-14,
     "snes_max_it": 25,
     "ksp_type": "preonly",
@@ -111,6 +111,7 @@ class NonlinearSolver:
                     return False
             self._settings["snes_type"] = VI_TYPE
             self._configure()
+            self.snes.setConvergenceTest(self._converged)
             self.lower = self.x.duplicate()
             self.lower.set(PETSc.NINFINITY)
             self.upper = self.x.duplicate()
@@ -119,6 +120,29 @@ class NonlinearSolver:
             lo.array[np.asarray(dofs, dtype=np.int32)] = value
         self.snes.setVariableBounds(self.lower, self.upper)
         return True
+
+    def _converged(self, snes: PETSc.SNES, it: int, norms: tuple) -> int:
+        """PETSc's default test, with the step-length test that the VI solvers leave out.
+
+        Without it a state already converged to round-off (a steady state) can never meet
+        rtol times its own round-off-sized first residual, and the step is rejected.
+        """
+        xnorm, ynorm, fnorm = norms
+        rtol, atol, stol, max_it = snes.getTolerances()
+        R = PETSc.SNES.ConvergedReason
+        if it == 0:
+            self._fnorm0 = fnorm
+        if not np.isfinite(fnorm):
+            return R.DIVERGED_FNORM_NAN
+        if fnorm <= atol:
+            return R.CONVERGED_FNORM_ABS
+        if it > 0 and fnorm <= rtol * self._fnorm0:
+            return R.CONVERGED_FNORM_RELATIVE
+        if it > 0 and ynorm <= stol * xnorm:
+            return R.CONVERGED_SNORM_RELATIVE
+        if it >= max_it:
+            return R.DIVERGED_MAX_IT
+        return R.ITERATING
 
     def _update(self, x: PETSc.Vec) -> None:
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
