@@ -156,3 +156,22 @@ def test_sigterm_on_cli_run(tmp_path):
         steps = list(h5["Function"]["u_s"].keys())
         assert len(steps) >= 2
         assert all(np.all(np.isfinite(h5["Function"]["u_s"][k][...])) for k in steps)
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial run of a whole scene")
+def test_runner_counts_and_periodic_checkpoint(tmp_path):
+    """run_scene: summary.json sums the counts of every stepper; checkpoint every 200 steps."""
+    from gsh_dolfinx.runner import run_scene
+    settings = dict(temperatures="1e-3", modes="1", cells="8", periods="0.5",
+                    steps_per_period="60", pulse="False")
+    summary = run_scene("telegraph", settings, tmp_path, checkpoint_every=200, log=lambda *a, **k: None)
+    assert summary["status"] == "finished"
+    ts = summary["time_stepping"]
+    each = ts["steppers"]
+    assert len(each) >= 2                       # the dispersion run and the work-precision levels
+    for key in ("steps", "rejected", "snes_its", "ksp_its"):
+        assert ts[key] == sum(s[key] for s in each)
+    assert ts["steps"] > 0 and ts["ksp_its"] >= ts["steps"]   # >= one linear solve per step
+    assert json.loads((tmp_path / "summary.json").read_text())["time_stepping"] == ts
+    with h5py.File(tmp_path / "checkpoint.h5", "r") as h5:
+        assert h5.attrs["step"] % 200 == 0 and h5.attrs["step"] > 0
