@@ -104,6 +104,25 @@ def test_failed_newton_step_is_retried_with_smaller_steps():
     assert retried[0] == pytest.approx(cooling_exact(0.1), rel=0.02)
 
 
+def test_adaptive_run_survives_newton_failures():
+    """Adaptive BDF2 with snes_max_it = 2: the controller's large steps fail, are halved, and the
+    run still meets the accuracy of the unrestricted adaptive run."""
+    def run(options):
+        model = cooling_model("bdf2")
+        stepper = TimeStepper(model, scheme("bdf2"), progress=False, solver_options=options)
+        model.initial_state()
+        stepper.run(1.0, 1e-5, adaptive=True, rtol=1e-4, atol=1e-12)
+        return abs(model.w1.x.array[0] - cooling_exact(1.0)) / cooling_exact(1.0), stepper.stats
+    err_free, stats_free = run(None)
+    err, stats = run({"snes_max_it": 2})
+    assert stats.rejected > stats_free.rejected
+    assert max(stats.snes_its_per_step) <= 2
+    # Newton failures only shorten steps (halving), they never lengthen them past what the error
+    # estimate allows, so the error stays within the tolerance's: at most that of the free run
+    # times the spread of error/rtol^(2/3) seen across tolerances (3, see above)
+    assert err < 3 * err_free, (err, err_free)
+
+
 def _fail_after_good_steps(stepper_factory):
     """Run to t = 0.05 normally, then continue with a stepper whose Newton always fails."""
     model = cooling_model("be")

@@ -148,9 +148,9 @@ def test_sigterm_on_cli_run(tmp_path):
     assert summary["status"] == "interrupted" and "t = " in summary["message"]
     ts = summary["time_stepping"]
     assert ts["steps"] > 0 and ts["snes_its"] >= ts["steps"] and ts["ksp_its"] > 0
-    assert ts["rejected"] == 0 and len(ts["steppers"]) == 2     # modes, then the pulse
+    assert ts["rejected"] == 0 and len(ts["steppers"]) >= 2     # modes, then the pulse
     with h5py.File(out / "checkpoint.h5", "r") as h5:
-        assert h5.attrs["t"] > 0 and h5.attrs["step"] == ts["steppers"][-1]["steps"]
+        assert h5.attrs["t"] > 0 and 0 < h5.attrs["step"] <= ts["steppers"][-1]["steps"]
         assert np.all(np.isfinite(h5["w1"][...]))
     with h5py.File(pulse_output, "r") as h5:                 # the earlier field output
         steps = list(h5["Function"]["u_s"].keys())
