@@ -10,7 +10,6 @@ c_P^2 = (3/2 B + 4/3 A) sqrt(D)/rho, so c ~ D^(1/4) ~ P^(1/6) with P = B D^1.5.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 

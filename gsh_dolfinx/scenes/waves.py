@@ -22,19 +22,23 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import ufl
+from dolfinx.mesh import Mesh
+from dolfinx.mesh import MeshTagsMetaClass as MeshTags
 from mpi4py import MPI
 
 import geometry
+
 from .. import acoustics as ac
 from .. import kinematics as kin
 from .. import theory as th
 from ..model import Fields, GSHModel, ModelSpec, VelocityBC
 from ..output import FieldWriter, integral
 from ..params import Parameters
-from ..timeint import TimeStepper, scheme
+from ..timeint import StepFailure, TimeStepper, scheme
 from ..validation import ParameterError, check_all, setting
 from .telegraph import fit_exponentials
 
@@ -107,7 +111,7 @@ def axis_at(theta_deg: float) -> np.ndarray:
 
 # ----- the transient run -----
 
-def build_model(mesh, facets, opts: Options, p: Parameters) -> GSHModel:
+def build_model(mesh: Mesh, facets: MeshTags, opts: Options, p: Parameters) -> GSHModel:
     """GSH at T_a = 0 with all velocity and strain components solved, v = 0 at both ends."""
     bcs = [VelocityBC(c, geometry.BOUNDARY[side]) for c in FIELDS.velocity for side in ("left", "right")]
     spec = ModelSpec(mesh=mesh, facet_tags=facets, fields=FIELDS, terms=TERMS, params=p, rho0=p.rho_ref,
@@ -131,7 +135,7 @@ def set_prestrained_mode(model: GSHModel, u0: np.ndarray, speeds: np.ndarray, po
 
 
 def transient_speeds(theta_deg: float, opts: Options, p: Parameters, comm: MPI.Comm = MPI.COMM_WORLD,
-                     out_dir=None) -> dict:
+                     out_dir: Path | None = None) -> dict:
     """Speeds of the three polarisations along x with the prestress axis at theta from x, by time stepping."""
     rho = p.rho_ref
     u0 = uniaxial_prestrain(axis_at(theta_deg), opts, p)
@@ -163,13 +167,13 @@ def transient_speeds(theta_deg: float, opts: Options, p: Parameters, comm: MPI.C
     # to round-off, ~1e-16 sigma0 per entry: a relative tolerance on the small wave residual cannot be
     # met below that floor. An absolute tolerance of 1e-12 sigma_a lies above it and far below the
     # wave's residual (~ eps c rho q h / dt ~ 1e-2 at eps = 1e-8): one Newton step per time step.
-    stepper = TimeStepper(model, scheme("cn"), progress=False)
-    stepper.solver.snes.setTolerances(atol=1e-12 * opts.axial_stress)   # this SNES only
+    stepper = TimeStepper(model, scheme("cn"), solver_options={"snes_atol": 1e-12 * opts.axial_stress},
+                          progress=False)
     t0 = time.perf_counter()
     stepper.run(n_steps * dt, dt, on_step=record)      # ends within round-off of n_steps dt
     wall = time.perf_counter() - t0
     if stepper.stats.steps != n_steps or stepper.stats.rejected:
-        raise RuntimeError(f"{stepper.stats.steps} steps ({stepper.stats.rejected} rejected) instead of "
+        raise StepFailure(f"{stepper.stats.steps} steps ({stepper.stats.rejected} rejected) instead of "
                            f"{n_steps}: the frequency fit needs equal steps")
     omega_cn = np.array([max(fit_exponentials(np.array(s), dt, 2).real) for s in samples])
     omega = 2 / dt * np.tan(omega_cn * dt / 2)       # undo CN's phase error exactly (linear system)
@@ -200,7 +204,7 @@ def isotropic_speeds(pressures: np.ndarray, p: Parameters) -> dict:
 
 # ----- pictures -----
 
-def plot(curve: dict, transient: list[dict], iso: dict, opts: Options, path) -> None:
+def plot(curve: dict, transient: list[dict], iso: dict, opts: Options, path: Path) -> None:
     """Speeds against angle from the axis, quasi-P and quasi-S (lines acoustic tensor, circles transient); c(P)."""
     import matplotlib
     matplotlib.use("Agg")
@@ -230,7 +234,7 @@ def plot(curve: dict, transient: list[dict], iso: dict, opts: Options, path) -> 
     plt.close(fig)
 
 
-def run(opts: Options, p: Parameters, out_dir, log=print) -> dict:
+def run(opts: Options, p: Parameters, out_dir: Path, log=print) -> dict:
     """The scene: acoustic-tensor speeds against angle, transient runs at some angles, c against P."""
     rho = p.rho_ref
     log("waves: quasi-P and quasi-S speeds under uniaxial prestress, acoustic tensor against GSH transient")
