@@ -102,11 +102,11 @@ def test_transient_shear_matches_independent_ode():
                     rtol=1e-11, atol=1e-16)
     stress = ode_stresses(ref.y, opts.rate, p, rho)
     # BDF2 with a strain step 1e-5 against relaxation strains >= 1/Lambda = 1.3e-3: global error
-    # ~ (Lambda d_eps)^2 ~ 6e-5 at most; measured below 2e-5. Errors relative to the largest value.
+    # ~ (Lambda d_eps)^2 / 12 ~ 5e-6; measured 7e-7 (Delta), 3e-7 (u*), 6e-9 (T_g). Relative to the maximum.
     for name, expected in (("u_xy", ref.y[0]), ("Delta", ref.y[1]), ("T_g", ref.y[2]),
                            ("P", stress["P"]), ("sigma_s", stress["sigma_s"])):
         err = np.max(np.abs(series[name] - expected)) / np.max(np.abs(expected))
-        assert err < 1e-4, (name, err)
+        assert err < 1e-5, (name, err)
 
 
 def test_hypoplastic_stress_strain_curve_is_rate_independent():
@@ -179,8 +179,9 @@ def test_quasi_elastic_cycle_retraces_the_path_and_hypoplastic_does_not():
         series = shear_of(opts, p)
         Lam = el.hypoplastic_Lambda(v_s, p.rho_ref, p)
         ratios[regime] = loop_residual(series)
-        # BDF2 error in the loop ~ (Lambda d_eps)^2 <= 4e-8 relative; 1e-3 leaves room for the BE restart.
-        assert ratios[regime] == pytest.approx(linear_loop_residual(Lam, E), rel=1e-3), regime
+        # BDF2 error in the loop ~ (Lambda d_eps)^2 <= 4e-8 relative, plus the BE restart at the
+        # reversal; measured 5e-10 (quasi-elastic) and 3e-7 (hypoplastic)
+        assert ratios[regime] == pytest.approx(linear_loop_residual(Lam, E), rel=1e-5), regime
         # the unloading stress retraces the loading stress to within the same fraction
         load = series["leg"] == shear.LOAD
         unload = series["leg"] == shear.UNLOAD
