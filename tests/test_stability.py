@@ -391,3 +391,35 @@ def test_rapid_flow_reaches_the_critical_state_with_seismic_pressure_and_viscosi
     assert h[-1, 1] == pytest.approx(cs.T_g, rel=1e-6)
     assert h[-1, 2] == pytest.approx(cs.P, rel=1e-6)
     assert h[-1, 3] == pytest.approx(cs.sigma_s, rel=1e-6)
+
+
+# ----- 7. Newton failure, seen from the command line -----
+
+def test_newton_failure_stops_cleanly_with_the_last_good_state_and_a_message(tmp_path):
+    """CN at dt = 1e3 tau_T without the T_g bound: its quadratic for T_g has no real root for
+    dt > (1 + sqrt 2) tau_T/T_g, so Newton fails at t = 0 however often the step is halved (8 times,
+    down to 3.9e-3 s); the CLI exits 1 with one line saying where and why, summary.json says
+    'failed' with that message, and the fields hold the last good (initial) state."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import h5py
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    proc = subprocess.run([sys.executable, "-m", "gsh_dolfinx", "run", "stability", "--set", "integrator=cn",
+                           "--set", f"dt={1e3 * TAU}", "--set", "t_end=10", "--set", "bound_T=false",
+                           "--set", "T0=1", "--out", str(out)], env=env, capture_output=True, text=True,
+                          timeout=600)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 1 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert lines[0].startswith("gsh: run stopped: time step failed at t = 0 s: Newton did not converge")
+    assert "9 attempts" in lines[0]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and summary["message"] in lines[0]
+    with h5py.File(out / "T_g.h5") as h5:
+        steps = h5["Function/T_g"]
+        (last,) = [steps[k][...] for k in steps]          # one write: the state at t = 0
+    assert np.all(last == 1.0)
