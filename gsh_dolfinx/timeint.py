@@ -27,6 +27,7 @@ from dolfinx import fem
 
 from .model import GSHModel
 from .nonlinear import NonlinearSolver, SolveStats
+from .validation import ParameterError
 
 
 @dataclass(frozen=True)
@@ -146,7 +147,7 @@ def run_context(checkpoint: Path | None = None, every: int = 0) -> Iterator[RunC
     """Within this block every new TimeStepper registers, checkpoints and honours SIGINT/SIGTERM."""
     global _CONTEXT
     if every < 0:
-        raise ValueError(f"checkpoint_every = {every} is out of range (allowed: >= 0)")
+        raise ParameterError(f"checkpoint_every = {every} is out of range (allowed: >= 0)")
     previous = _CONTEXT
     with _Signals() as sig:
         _CONTEXT = RunContext(checkpoint=None if checkpoint is None else Path(checkpoint),
@@ -162,6 +163,8 @@ class TimeStepper:
 
     def __init__(self, model: GSHModel, integrator: Scheme, solver_options: dict | None = None,
                  max_reductions: int = 8, progress: bool = True, print_fn: Callable = print):
+        if max_reductions < 0:
+            raise ParameterError(f"max_reductions = {max_reductions} is out of range (allowed: >= 0)")
         self.model, self.scheme = model, integrator
         self.solver = NonlinearSolver(model.residual, model.jacobian, model.w, model.bcs,
                                       model.is_linear, solver_options)
@@ -308,6 +311,13 @@ class TimeStepper:
             adaptive: bool = False, atol: float = 1e-12, rtol: float = 1e-6,
             dt_min: float = 0.0, dt_max: float = np.inf, on_interrupt: Callable | None = None) -> None:
         """Advance to t_end; on_step(t, step) runs after every accepted step."""
+        for name, value, ok, allowed in (("dt", dt, dt > 0, "> 0"), ("t_end", t_end, np.isfinite(t_end), "finite"),
+                                         ("atol", atol, atol >= 0, ">= 0"), ("rtol", rtol, rtol >= 0, ">= 0"),
+                                         ("dt_min", dt_min, 0 <= dt_min <= dt_max, f"0 <= dt_min <= dt_max = {dt_max}")):
+            if not ok:
+                raise ParameterError(f"{name} = {value} is out of range (allowed: {allowed})")
+        if adaptive and atol == 0 and rtol == 0:
+            raise ParameterError("atol = rtol = 0 leaves adaptive steps no tolerance (allowed: atol + rtol > 0)")
         t_span = t_end - self.t
         eps = 1e-12 * max(abs(t_end), abs(t_span))
         if not self._times or self._times[-1] != self.t:     # a fresh start, not a continuation

@@ -20,6 +20,7 @@ from gsh_dolfinx.compat import quiet_jit
 from gsh_dolfinx.model import Fields, GSHModel, ModelSpec
 from gsh_dolfinx.params import Parameters
 from gsh_dolfinx.timeint import StepFailure, TimeStepper, scheme
+from gsh_dolfinx.validation import ParameterError
 
 quiet_jit()
 P = Parameters()
@@ -172,3 +173,19 @@ def test_command_line_option_forces_failure(command_line):
     assert bad.stats.rejected == 3
     assert "0 iterations" in message and "t = 0.05" in message
     np.testing.assert_array_equal(model.w1.x.array, last_good)
+
+
+@pytest.mark.parametrize("kwargs, name", [(dict(dt=0.0), "dt"), (dict(dt=-1e-3), "dt"),
+                                          (dict(t_end=np.inf), "t_end"), (dict(rtol=-1.0), "rtol"),
+                                          (dict(adaptive=True, atol=0.0, rtol=0.0), "atol")])
+def test_bad_step_settings_are_refused_before_stepping(kwargs, name):
+    """A bad dt, t_end or tolerance: ParameterError naming it, and the state is untouched."""
+    model = cooling_model("be")
+    stepper = TimeStepper(model, scheme("be"), progress=False)
+    model.initial_state()
+    before = model.w1.x.array.copy()
+    args = dict(t_end=0.1, dt=0.01) | kwargs
+    with pytest.raises(ParameterError, match=name):
+        stepper.run(**args)
+    assert stepper.stats.steps == 0
+    np.testing.assert_array_equal(model.w1.x.array, before)
