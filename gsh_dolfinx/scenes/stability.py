@@ -171,7 +171,8 @@ def run(opts: Options, p: Parameters, out_dir: Path, log=print) -> dict:
                            hessian=True, log=log)
     st = model.state(model.w)
     probes = {"T_g": mean(st.T, mesh), "u_s": mean(mat.norm(st.ustar), mesh), "Delta": mean(st.Delta, mesh),
-              "P": mean(mat.elastic_pressure(st.u, st.rho, p), mesh)}
+              "P": mean(mat.elastic_pressure(st.u, st.rho, p), mesh),
+              "u_xy": mean(st.shear[0] if st.shear else ufl.as_ufl(0.0), mesh)}
     series = TimeSeries(out_dir / "history.csv", ["t"] + list(probes), comm)
     monitor.evaluate()
     fields = dict(monitor.fields())
@@ -221,10 +222,13 @@ def _compare(data: np.ndarray, opts: Options, p: Parameters, rho: float, model: 
     t = data[:, 0]
     if opts.case == "relaxation":
         T, u = relaxation_closed_form(t, opts.T0, opts.u0, opts.T_a, rho, p)
+        u_num = data[:, 5]
         return dict(T_min=float(data[:, 1].min()),
                     T_monotone=bool(np.all(np.diff(data[:, 1]) * np.sign(opts.T_a - opts.T0) >= 0)),
                     T_rel_error=float(np.max(np.abs(data[:, 1] - T)) / max(opts.T0, opts.T_a)),
-                    u_rel_error=float(np.max(np.abs(data[:, 2] - np.abs(u))) / abs(opts.u0 or 1.0)))
+                    u_rel_error=float(np.max(np.abs(u_num - u)) / abs(opts.u0 or 1.0)),
+                    u_min_over_u0=float(np.min(u_num / opts.u0)) if opts.u0 else 0.0,
+                    u_sign_changes=int(np.count_nonzero(np.diff(np.sign(u_num)))))
     Delta0 = model.spec.Delta0
     if opts.case == "yield":
         v_s = opts.shear_rate / math.sqrt(2.0)
@@ -247,9 +251,9 @@ def _plot(data: np.ndarray, opts: Options, p: Parameters, rho: float, out_dir: P
         axes[0].plot(tt, T, "k-", lw=1, label="closed form")
         axes[0].plot(t, data[:, 1], "o", mfc="none", label=f"GSH, {opts.integrator}")
         axes[0].set(xlabel="t [s]", ylabel="T_g [m^2/s^2]", title="granular temperature")
-        axes[1].plot(tt, np.abs(u), "k-", lw=1, label="closed form")
-        axes[1].plot(t, data[:, 2], "o", mfc="none", label=f"GSH, {opts.integrator}")
-        axes[1].set(xlabel="t [s]", ylabel="u_s", title="shear strain relaxing at lambda T_g")
+        axes[1].plot(tt, u, "k-", lw=1, label="closed form")
+        axes[1].plot(t, data[:, 5], "o", mfc="none", label=f"GSH, {opts.integrator}")
+        axes[1].set(xlabel="t [s]", ylabel="u*_xy", title="shear strain relaxing at lambda T_g")
     else:
         axes[0].plot(t, data[:, 2] / np.maximum(np.abs(data[:, 3]), 1e-300), "o-", ms=3)
         axes[0].axhline(math.sqrt(2 * p.B_over_A), color="k", ls="--", label="sqrt(2B/A): yield")
