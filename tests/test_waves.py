@@ -156,6 +156,9 @@ def transient(theta, cells, comm=MPI.COMM_WORLD):
 def test_transient_speeds_match_acoustic_tensor():
     """Quasi-P and both quasi-S measured in the GSH run agree with the acoustic tensor to 1e-4.
 
+    The run is excited along generic directions and its speeds and polarisations are read off
+    the one-step map of the modal velocity, so nothing of the acoustic tensor enters the fit.
+
     CN's phase error is removed exactly, so the difference is the P2/DG1 spatial error of mode
     q = pi/L, ~ (q h)^4: 3e-6 at 12 cells, 30x below the tolerance; a wrong stiffness, density
     or polarisation coupling shows at 1e-3 or more. The error must also fall as h^4.
@@ -163,6 +166,8 @@ def test_transient_speeds_match_acoustic_tensor():
     for theta in (30.0, 60.0, 90.0):
         r = transient(theta, cells=12)
         assert max(r["rel_difference"]) < 1e-4, r
+        # polarisations measured from the run (excited along generic directions): ~1e-7 at 12 cells
+        assert max(r["polarisation_error"]) < 1e-5, r
     coarse, fine = transient(45.0, cells=6), transient(45.0, cells=12)
     order = np.log2(np.array(coarse["rel_difference"]) / np.array(fine["rel_difference"]))
     assert order == pytest.approx([4.0, 4.0, 4.0], abs=0.3)

@@ -10,10 +10,12 @@ prestrain u0 have c^2 = eigenvalues of the acoustic tensor K_imkl(u0) n_m n_l / 
    lateral stress K0 sigma_a across it; u0 solved from pi(u0) = sigma by Newton);
 2. transient: the full GSH model (v_x, v_y, v_z, all five u* components and Delta
    solved) on a gmsh interval along x, the prestress axis rotated by theta from x,
-   v = 0 at both ends. A standing mode v ~ e_k sin(q x) of each polarisation is started
-   and time-stepped with Crank-Nicolson; the frequency of a_k(t) = int v.e_k sin(q x) dx
-   is fitted (telegraph.fit_exponentials) and mapped back through CN's exactly known
-   phase error, omega = (2/dt) tan(omega_CN dt/2), so what remains is the spatial error.
+   v = 0 at both ends. A standing perturbation (v along a generic direction ~ sin(q x),
+   strain along another ~ cos(q x)) is time-stepped with Crank-Nicolson. The modal
+   velocity V(t) = int v sin(q x) dx (a 3-vector) obeys V_(n+1) + V_(n-1) = C V_n; the
+   eigenvalues 2 cos(omega_CN dt) and eigenvectors of the fitted C give the speeds and
+   polarisations, with CN's exactly known phase error undone, omega = (2/dt) tan(omega_CN dt/2),
+   so what remains is the spatial error. No polarisation from step 1 enters the fit.
 
 For an isotropic prestress the speeds c_P, c_S ~ sqrt(sqrt(Delta0)) ~ P^(1/6) follow.
 """
@@ -40,7 +42,6 @@ from ..output import FieldWriter, integral
 from ..params import Parameters
 from ..timeint import StepFailure, TimeStepper, scheme
 from ..validation import ParameterError, check_all, setting
-from .telegraph import fit_exponentials
 
 SUMMARY = "quasi-P and quasi-S speeds against direction under uniaxial prestress; c ~ P^(1/6) (isotropic)"
 FIELDS = Fields(velocity=("x", "y", "z"), shear=tuple(kin.SHEAR_BASIS), compression=True)
@@ -120,35 +121,74 @@ def build_model(mesh: Mesh, facets: MeshTags, opts: Options, p: Parameters) -> G
     return GSHModel(spec, s.uses_old_flux, s.uses_history)
 
 
-def set_prestrained_mode(model: GSHModel, u0: np.ndarray, speeds: np.ndarray, pol: np.ndarray,
-                         q: float, eps: float) -> None:
-    """w = homogeneous prestrain u0 with v = sum_k eps c_k e_k sin(q x) (one standing mode per polarisation)."""
+# Directions of the initial velocity and strain perturbations: generic, so that no polarisation
+# is assumed and every mode (also both of a degenerate quasi-S pair) is excited.
+V_START = np.array([1.0, 0.7, 0.4])
+U_START = np.array([0.3, -0.5, 0.8])
+
+
+def set_prestrained_perturbation(model: GSHModel, u0: np.ndarray, q: float, eps: float, c_ref: float) -> None:
+    """w = prestrain u0 + eps sym(d2 x) cos(q x), v = eps c_ref d1 sin(q x) (d1, d2: V_START, U_START)."""
     model.initial_state()
-    strain = np.append(kin.shear_components_of(u0, FIELDS.shear), -np.trace(u0))
+
+    def components(u: np.ndarray) -> np.ndarray:
+        return np.append(kin.shear_components_of(u, FIELDS.shear), -np.trace(u))
+    base = components(u0)
+    du = components(0.5 * (np.outer(ac.unit(U_START), [1, 0, 0]) + np.outer([1, 0, 0], ac.unit(U_START))))
     model.w.sub(model.block("strain")).interpolate(
-        lambda x: np.tile(strain[:, None], (1, x.shape[1])))
-    amp = pol @ (eps * speeds)                       # sum_k eps c_k e_k
-    model.w.sub(model.block("v")).interpolate(lambda x: np.outer(amp, np.sin(q * x[0])))
+        lambda x: base[:, None] + eps * np.outer(du, np.cos(q * x[0])))
+    model.w.sub(model.block("v")).interpolate(
+        lambda x: eps * c_ref * np.outer(ac.unit(V_START), np.sin(q * x[0])))
     model.w.x.scatter_forward()
     model.w1.x.array[:] = model.w.x.array
     model.w2.x.array[:] = model.w.x.array
 
 
+def one_step_map(V: np.ndarray) -> np.ndarray:
+    """C with V_(n+1) + V_(n-1) = C V_n by least squares, for samples V (n, 3) of an undamped oscillator.
+
+    Each mode of a linear undamped system advanced by a symmetric one-step scheme (CN) has
+    V_(n+1) + V_(n-1) = 2 cos(omega_CN dt) V_n; so C = E diag(2 cos(omega_k dt)) E^-1 with the
+    polarisations E as eigenvectors.
+    """
+    X, Y = V[1:-1], V[2:] + V[:-2]
+    return np.linalg.lstsq(X, Y, rcond=None)[0].T
+
+
+def speeds_from_samples(V: np.ndarray, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """Speeds (descending) and polarisations (columns) of the modes in samples V (n, 3) of the velocity."""
+    lam, E = np.linalg.eig(one_step_map(V))
+    omega_cn = np.arccos(np.clip(lam.real / 2, -1.0, 1.0)) / dt
+    omega = 2 / dt * np.tan(omega_cn * dt / 2)       # undo CN's phase error exactly (linear system)
+    order = np.argsort(omega)[::-1]
+    E = E.real[:, order]
+    return omega[order] / q, E / np.linalg.norm(E, axis=0)
+
+
+def polarisation_error(measured: np.ndarray, speeds: np.ndarray, pol: np.ndarray) -> list[float]:
+    """|e - Pi e| of each measured polarisation, Pi the projector on the acoustic eigenspace of its speed."""
+    errors = []
+    for k in range(3):
+        same = np.abs(speeds - speeds[k]) <= 1e-9 * speeds[k]        # degenerate quasi-S pair
+        Pi = pol[:, same] @ pol[:, same].T
+        errors.append(float(np.linalg.norm(measured[:, k] - Pi @ measured[:, k])))
+    return errors
+
+
 def transient_speeds(theta_deg: float, opts: Options, p: Parameters, comm: MPI.Comm = MPI.COMM_WORLD,
                      out_dir: Path | None = None) -> dict:
-    """Speeds of the three polarisations along x with the prestress axis at theta from x, by time stepping."""
+    """Speeds and polarisations along x with the prestress axis at theta from x, by time stepping GSH."""
     rho = p.rho_ref
     u0 = uniaxial_prestrain(axis_at(theta_deg), opts, p)
     speeds, pol = ac.wave_speeds(ac.energy_point(p).stiffness(u0, rho), np.array([1.0, 0.0, 0.0]), rho)
     mesh, _, facets = geometry.interval(comm, opts.length, opts.cells)
     model = build_model(mesh, facets, opts, p)
     q = np.pi / opts.length
-    set_prestrained_mode(model, u0, speeds, pol, q, opts.amplitude)
+    set_prestrained_perturbation(model, u0, q, opts.amplitude, speeds[0])
     v = ufl.split(model.w)[model.block("v")]
     x = ufl.SpatialCoordinate(mesh)
-    probes = [integral(ufl.inner(v, ufl.as_vector(pol[:, k].tolist())) * ufl.sin(q * x[0]), mesh)
-              for k in range(3)]
-    samples = [[a()] for a in probes]
+    probes = [integral(v[i] * ufl.sin(q * x[0]), mesh) for i in range(3)]   # modal amplitude of v
+    samples = [[a() for a in probes]]
     writer = None
     if out_dir is not None:
         st = model.state(model.w)
@@ -157,10 +197,10 @@ def transient_speeds(theta_deg: float, opts: Options, p: Parameters, comm: MPI.C
         writer.write(0.0)
 
     def record(t: float, step: int) -> None:
-        for a, store in zip(probes, samples):
-            store.append(a())
+        samples.append([a() for a in probes])
         if writer is not None and step % opts.output_every == 0:
             writer.write(t)
+    # dt and run length from the acoustic speeds only set the resolution; the fit does not use them
     dt = 2 * np.pi / (opts.steps_per_period * speeds[0] * q)
     n_steps = int(np.ceil(opts.periods * 2 * np.pi / (speeds[-1] * q * dt)))
     # The homogeneous prestress sigma0 enters every residual entry and cancels between cells only
@@ -174,14 +214,13 @@ def transient_speeds(theta_deg: float, opts: Options, p: Parameters, comm: MPI.C
     wall = time.perf_counter() - t0
     if stepper.stats.steps != n_steps or stepper.stats.rejected:
         raise StepFailure(f"{stepper.stats.steps} steps ({stepper.stats.rejected} rejected) instead of "
-                           f"{n_steps}: the frequency fit needs equal steps")
-    omega_cn = np.array([max(fit_exponentials(np.array(s), dt, 2).real) for s in samples])
-    omega = 2 / dt * np.tan(omega_cn * dt / 2)       # undo CN's phase error exactly (linear system)
-    measured = omega / q
+                          f"{n_steps}: the frequency fit needs equal steps")
+    measured, pol_measured = speeds_from_samples(np.array(samples), dt, q)
     return dict(theta_deg=theta_deg, c_acoustic=speeds.tolist(), c_transient=measured.tolist(),
-                c_transient_cn_raw=(omega_cn / q).tolist(),
                 rel_difference=(np.abs(measured - speeds) / speeds).tolist(),
-                polarisations=pol.T.tolist(), steps=stepper.stats.steps, dt=dt, wall_time_s=wall)
+                polarisations_acoustic=pol.T.tolist(), polarisations_transient=pol_measured.T.tolist(),
+                polarisation_error=polarisation_error(pol_measured, speeds, pol),
+                steps=stepper.stats.steps, dt=dt, wall_time_s=wall)
 
 
 # ----- the isotropic prestress -----
@@ -253,8 +292,10 @@ def run(opts: Options, p: Parameters, out_dir: Path, log=print) -> dict:
         transient.append(r)
         log(f"  theta = {theta:5.1f} deg: c acoustic " + " ".join(f"{c:9.4f}" for c in r["c_acoustic"])
             + " | transient " + " ".join(f"{c:9.4f}" for c in r["c_transient"])
-            + f" m/s | max rel diff {max(r['rel_difference']):.2e} ({r['steps']} steps, {r['wall_time_s']:.1f} s)")
+            + f" m/s | max rel diff {max(r['rel_difference']):.2e}, polarisation "
+            f"{max(r['polarisation_error']):.1e} ({r['steps']} steps, {r['wall_time_s']:.1f} s)")
     max_diff = max(max(r["rel_difference"]) for r in transient)
+    max_pol = max(max(r["polarisation_error"]) for r in transient)
     iso = isotropic_speeds(np.geomspace(opts.pressure_min, opts.pressure_max, 13), p)
     log(f"isotropic: slope d ln c / d ln P = {iso['slope_P']:.8f} (P), {iso['slope_S']:.8f} (S); 1/6 = "
         f"{1 / 6:.8f}")
@@ -262,6 +303,6 @@ def run(opts: Options, p: Parameters, out_dir: Path, log=print) -> dict:
     plot(curve, transient, iso, opts, out_dir / "waves.png")
     return dict(prestrain_axis_z=u_axis.tolist(), Delta0=float(-np.trace(u_axis)),
                 u_s=float(np.linalg.norm(u_axis - np.trace(u_axis) / 3 * np.eye(3))),
-                acoustic=curve, transient=transient, max_rel_difference=max_diff,
+                acoustic=curve, transient=transient, max_rel_difference=max_diff, max_polarisation_error=max_pol,
                 anisotropy_P=curve["speeds"][0][0] / curve["speeds"][-1][0], isotropic=iso,
                 fields=sorted(str(pth.relative_to(out_dir)) for pth in out_dir.glob("theta_*/*.xdmf")))
