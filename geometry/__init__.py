@@ -3,3 +3,8 @@
 from .builders import BOUNDARY, interval, rectangle
 
 __all__ = ["BOUNDARY", "interval", "rectangle"]
+from .layer import LAYER, layer
+from .pile import PILE, pile
+from .silo import SILO, silo
+
+__all__ += ["LAYER", "PILE", "SILO", "layer", "pile", "silo"]
