@@ -143,3 +143,17 @@ def test_crash_leaves_earlier_steps_readable(tmp_path):
                 np.testing.assert_allclose(h5[f"Function/{name}/{s}"][...][:, 0], (k + 1.0) * X, atol=1e-14)
         grid = ET.parse(tmp_path / f"{name}.xdmf").getroot().find(".//Grid[@GridType='Collection']")
         assert len(grid.findall("Grid")) == 3
+
+
+def test_checkpoint_of_other_rank_count_is_refused(tmp_path):
+    """A checkpoint records its rank count; reading it on another count is a one-line error."""
+    from dolfinx import fem
+    mesh = dmesh.create_unit_interval(MPI.COMM_SELF, 4)
+    u = fem.Function(fem.FunctionSpace(mesh, ("DG", 0)))
+    write_checkpoint(tmp_path / "c.h5", {"u": u}, {"t": 0.0})
+    with h5py.File(tmp_path / "c.h5", "a") as h5:
+        h5.attrs["ranks"] = 2                 # as if written by a two-rank run
+    with pytest.raises(ValueError, match="written on 2 ranks"):
+        read_checkpoint(tmp_path / "c.h5", {"u": u})
+    with pytest.raises(ValueError, match="cannot be read"):
+        read_checkpoint(tmp_path / "missing.h5", {"u": u})
