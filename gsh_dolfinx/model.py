@@ -71,6 +71,21 @@ class VelocityBC:
 
 
 @dataclass
+class StressControl:
+    """Mixed control of a homogeneous sample: an unknown velocity-gradient mode held at a target stress.
+
+    The velocity gradient is L = L_prescribed(t) + c D, with c a DG0 unknown, and c is fixed by
+    the algebraic equation S : sigma = target(t) at the new time level (e.g. triaxial compression
+    at constant lateral stress: D = diag(1, 1, 0), S = diag(1, 1, 0)/2).
+    """
+
+    gradient: np.ndarray                       # D (3x3): the velocity-gradient mode c multiplies
+    stress: np.ndarray                         # S (3x3): the controlled stress component S : sigma
+    target: Callable[[float], float]           # target(t) of S : sigma [Pa]
+    scale: float = 1.0                         # stress scale of the equation [Pa], for conditioning
+
+
+@dataclass
 class ModelSpec:
     """Everything a model needs: mesh, fields, terms, material, initial and boundary data."""
 
@@ -89,6 +104,7 @@ class ModelSpec:
     gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
     velocity_bcs: list[VelocityBC] = field(default_factory=list)
     tractions: dict[int, Callable[[float], np.ndarray]] = field(default_factory=dict)
+    stress_control: list[StressControl] = field(default_factory=list)   # only with a prescribed L
 
 
 @dataclass
@@ -132,6 +148,9 @@ class GSHModel:
             raise ModelError(f"unknown term '{sorted(unknown)[0]}' (known: {', '.join(sorted(TERMS))})")
         if not f.velocity and spec.velocity_gradient is None:
             raise ModelError("a scene that does not solve the velocity must prescribe its gradient")
+        if spec.stress_control and f.velocity:
+            raise ModelError("stress control acts on a prescribed velocity gradient: the scene must not "
+                             "solve the velocity")
         self.terms = self._acting_terms(spec)
         self.mesh = spec.mesh
         self.tdim = spec.mesh.topology.dim
@@ -154,6 +173,8 @@ class GSHModel:
         residual = self._mass(new, rate, tests) - self._flux(new, tests, old=False, weight=self.b[0])
         if uses_old_flux:
             residual -= self._flux(old, tests, old=True, weight=self.b[1])
+        if spec.stress_control:
+            residual += self._stress_control(new, tests)
         self.residual = residual
         self.jacobian = ufl.derivative(residual, self.w)
         self.is_linear = self._structurally_linear() or not ufl.algorithms.expand_derivatives(
@@ -204,13 +225,15 @@ class GSHModel:
             blocks["T"] = element("Lagrange", k, 1) if diffusive else element("DG", k - 1, 1)
         if f.density:
             blocks["rho"] = element("DG", k - 1, 1)
+        if self.spec.stress_control:     # one value per cell: the sample is homogeneous
+            blocks["control"] = element("DG", 0, len(self.spec.stress_control))
         if not blocks:
             raise ModelError("a scene must solve at least one field")
         self.blocks = list(blocks)
         self.W = function_space(self.mesh, ufl.MixedElement(list(blocks.values())))
 
     def block(self, name: str) -> int:
-        """Index of a named block (v, strain, T, rho) in the mixed space."""
+        """Index of a named block (v, strain, T, rho, control) in the mixed space."""
         return self.blocks.index(name)
 
     def _components(self, func_block, n: int) -> list:
@@ -227,6 +250,7 @@ class GSHModel:
         self.gravity = fem.Constant(m, np.array(s.gravity, dtype=float))
         self.traction_new = {k: fem.Constant(m, np.zeros(3)) for k in s.tractions}
         self.traction_old = {k: fem.Constant(m, np.zeros(3)) for k in s.tractions}
+        self.control_target = [fem.Constant(m, 0.0) for _ in s.stress_control]
 
     def state(self, w: fem.Function, old: bool = False) -> State:
         """The physical fields of the time level stored in w."""
@@ -239,6 +263,10 @@ class GSHModel:
         else:
             v = ufl.as_vector([0, 0, 0])
             L = self.L_old if old else self.L_new
+            if "control" in parts:       # L = L_prescribed + sum_k c_k D_k
+                n = len(self.spec.stress_control)
+                L = L + sum(c * ufl.as_matrix(np.asarray(sc.gradient, dtype=float).tolist()) for c, sc in
+                            zip(self._components(parts["control"], n), self.spec.stress_control))
         strain = self._components(parts["strain"], len(f.shear) + f.compression) if "strain" in parts else []
         shear = strain[: len(f.shear)]
         Delta = strain[-1] if f.compression else self.Delta_held
@@ -258,6 +286,8 @@ class GSHModel:
         for name in ("T", "rho"):
             if name in parts:
                 tests[name] = parts[name]
+        if "control" in parts:
+            tests["control"] = self._components(parts["control"], len(self.spec.stress_control))
         return tests
 
     # ----- constitutive pieces, each switchable -----
@@ -362,6 +392,15 @@ class GSHModel:
             form -= st.rho * ufl.tr(st.L) * tests["rho"] * dx
         return weight * form
 
+    def _stress_control(self, st: State, tests: dict):
+        """(S : sigma - target)/scale = 0 at the new time level, one equation per controlled mode."""
+        sigma = self.total_stress(st)
+        form = 0
+        for sc, target, q in zip(self.spec.stress_control, self.control_target, tests["control"]):
+            S = ufl.as_matrix(np.asarray(sc.stress, dtype=float).tolist())
+            form += (ufl.inner(S, sigma) - target) / sc.scale * q * ufl.dx
+        return form
+
     # ----- boundary and time-dependent data -----
     def _velocity_bcs(self) -> list:
         f, spec = self.spec.fields, self.spec
@@ -397,6 +436,8 @@ class GSHModel:
             self.traction_old[k].value[:] = t(t_old)
         for g, value in self._bc_values:
             g.x.array[:] = value(t_new)
+        for const, sc in zip(self.control_target, s.stress_control):
+            const.value = sc.target(t_new)
 
     def set_coefficients(self, dt: float, c: tuple, b: tuple) -> None:
         """Set the time step and the scheme's coefficients of this step."""
