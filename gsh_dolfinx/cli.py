@@ -42,16 +42,32 @@ def parser() -> argparse.ArgumentParser:
                    help="a scene option or material parameter (repeatable)")
     r.add_argument("--params", metavar="FILE", help="material parameters from a TOML file")
     r.add_argument("--out", metavar="DIR", help="output directory (default results/SCENE)")
+    r.add_argument("--checkpoint-every", type=int, default=0, metavar="N",
+                   help="write OUT/checkpoint.h5 every N time steps (always on SIGINT/SIGTERM)")
     return ap
+
+
+def split_petsc_options(argv: list[str]) -> tuple[dict[str, str], list[str]]:
+    """Separate -gsh_* PETSc options (each with its value, if one follows) from gsh's own arguments."""
+    petsc, plain, i = {}, [], 0
+    while i < len(argv):
+        a = argv[i]
+        if a.startswith("-gsh_"):
+            nxt = argv[i + 1] if i + 1 < len(argv) else None
+            takes_value = nxt is not None and not nxt.startswith("-")
+            petsc[a[1:]] = nxt if takes_value else ""
+            i += 2 if takes_value else 1
+        else:
+            plain.append(a)
+            i += 1
+    return petsc, plain
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code (2 for bad input, 1 for a failed run)."""
     argv = sys.argv[1:] if argv is None else argv
-    petsc_args = [a for a in argv if a.startswith("-gsh_")]
-    args, rest = parser().parse_known_args([a for a in argv if a not in petsc_args])
-    if rest:      # values of PETSc options follow them
-        petsc_args += rest
+    petsc, plain = split_petsc_options(argv)
+    args = parser().parse_args(plain)
     try:
         if args.command == "scenes" and args.markdown:
             print(fields_and_terms_table(), end="")
@@ -65,17 +81,15 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         settings = _settings(args.set)
         opts = PETSc.Options()
-        for i, a in enumerate(petsc_args):
-            if a.startswith("-"):
-                nxt = petsc_args[i + 1] if i + 1 < len(petsc_args) else None
-                opts[a[1:]] = nxt if (nxt is not None and not nxt.startswith("-")) else ""
+        for name, value in petsc.items():
+            opts[name] = value
         configure(args.scene, settings, args.params)       # all input checked before anything runs
     except (ParameterError, ValueError) as err:
         _error(f"gsh: error: {err}")
         return 2
     quiet_jit()
     try:
-        run_scene(args.scene, settings, args.out, args.params)
+        run_scene(args.scene, settings, args.out, args.params, checkpoint_every=args.checkpoint_every)
     except StepFailure as err:
         _error(f"gsh: run stopped: {err}")
         return 1
