@@ -137,6 +137,8 @@ def prestrain_for_stress(sigma: np.ndarray, rho: float, p: Parameters, rtol: flo
         while np.trace(from_mandel(x + step)) >= 0:  # stay in compression (Delta > 0)
             step *= 0.5
         x = x + step
+        if np.linalg.norm(step) <= 1e-15 * np.linalg.norm(x):   # at round-off: pi(u) = sigma
+            return from_mandel(x)
     raise ParameterError(f"prestress {np.round(np.linalg.eigvalsh(sigma), 3).tolist()} Pa has no elastic "
                          f"strain within {max_it} Newton steps (allowed: inside the Coulomb yield surface)")
 

@@ -173,6 +173,17 @@ def test_transient_speeds_match_acoustic_tensor():
     assert order == pytest.approx([4.0, 4.0, 4.0], abs=0.3)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("degree, cells", [(1, (8, 16, 32)), (2, (6, 12, 24)), (3, (4, 8, 16))])
+def test_frequency_error_falls_as_h_to_the_2k(degree, cells):
+    """P_k velocity / DG_(k-1) strain: the mode's frequency error falls as h^(2k) (measured 2.00, 4.00, 6.05)."""
+    from gsh_dolfinx.scenes.waves import Options, transient_speeds
+    errors = [max(transient_speeds(45.0, Options(cells=n, degree=degree), P_DEFAULT)["rel_difference"])
+              for n in cells]
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert orders == pytest.approx(2 * degree, abs=0.2)
+
+
 def test_scene_writes_summary_plot_and_fields(tmp_path):
     from gsh_dolfinx.runner import run_scene
     s = run_scene("waves", {"angles": "45", "cells": "8"}, out=tmp_path, log=lambda *a, **k: None)
