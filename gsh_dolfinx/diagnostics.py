@@ -146,7 +146,6 @@ class StateMonitor:
         self.n_owned = dg0.dofmap.index_map.size_local
         self.midpoints = dg0.tabulate_dof_coordinates()[: self.n_owned]
         self._was = {}
-        strain_ratio = mat.norm(st.ustar) / (st.Delta * np.sqrt(2.0 * m.p.B_over_A))
         self.indicators = [
             self._scalar("loss of contact (Delta <= 0)", "Delta", st.Delta, dg0,
                          lambda v: v <= 0.0, lambda v: v),
@@ -163,6 +162,7 @@ class StateMonitor:
                                               f, None, lambda v: v < 0.0, lambda v: v))
         else:
             # u_s/Delta > sqrt(2B/A) (2b-3): the convexity limit of the energy 2b-2 (C = D = 0)
+            strain_ratio = mat.norm(st.ustar) / (st.Delta * np.sqrt(2.0 * m.p.B_over_A))
             self.indicators.append(self._scalar("Coulomb yield (u_s/Delta > sqrt(2B/A))", "strain_ratio",
                                                 strain_ratio, dg0, lambda v: v > 1.0, lambda v: -v))
 
@@ -184,7 +184,7 @@ class StateMonitor:
             h = self._hessian.x.array.reshape(-1, 6, 6)
             scale = np.max(np.abs(h), axis=(1, 2)) if h.size else np.zeros(0)
             lam = mat.smallest_eigenvalue(h) if h.size else np.zeros(0)
-            # eigenvalues within round-off of zero count as zero (convex boundary)
+            # eigenvalues within round-off (1e-10 of the largest entry) of zero count as zero
             lam = np.where(np.abs(lam) <= 1e-10 * scale, 0.0, lam)
             self.indicators[-1].function.x.array[:] = lam
         for ind in self.indicators:
@@ -194,10 +194,9 @@ class StateMonitor:
         """Raise LimitCrossed (on every rank) if the solved state holds NaN or Inf."""
         m = self.model
         n = m.W.dofmap.index_map.size_local * m.W.dofmap.index_map_bs
-        bad = int(np.count_nonzero(~np.isfinite(m.w.x.array[:n])))
-        if self.comm.allreduce(bad, op=MPI.SUM):
-            raise LimitCrossed(f"non-finite values in the state at t = {t:.6g} s "
-                               f"({self.comm.allreduce(bad, op=MPI.SUM)} unknowns); run stopped")
+        bad = self.comm.allreduce(int(np.count_nonzero(~np.isfinite(m.w.x.array[:n]))), op=MPI.SUM)
+        if bad:
+            raise LimitCrossed(f"non-finite values in the state at t = {t:.6g} s ({bad} unknowns); run stopped")
 
     def check(self, t: float) -> list[Crossing]:
         """Evaluate, report each limit the first time it is crossed, stop if asked; returns this check's crossings."""

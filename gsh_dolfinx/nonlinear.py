@@ -75,7 +75,8 @@ class NonlinearSolver:
         self.x = petsc_vec(w).copy()
         self._jacobian_ready = False
         self._settings = dict(DEFAULTS, **({"snes_type": "ksponly"} if linear else {}), **(options or {}))
-        self.lower: PETSc.Vec | None = None
+        self.lower: PETSc.Vec | None = None       # variable bounds, once bound_below is called
+        self.upper: PETSc.Vec | None = None
         self.snes = PETSc.SNES().create(w.function_space.mesh.comm)
         self.snes.setOptionsPrefix(PREFIX)
         self.snes.setFunction(self._residual, self.b)

@@ -20,8 +20,6 @@ lambda T_g (2c-8). Loading, in contrast, takes seconds, so a useful time step is
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from gsh_dolfinx import Parameters, theory
 from gsh_dolfinx.compat import quiet_jit
 from gsh_dolfinx.runner import rank0_print as say

@@ -231,9 +231,11 @@ def _compare(data: np.ndarray, opts: Options, p: Parameters, rho: float, model: 
                     u_sign_changes=int(np.count_nonzero(np.diff(np.sign(u_num)))))
     Delta0 = model.spec.Delta0
     if opts.case == "yield":
+        if opts.T_a > 0 or opts.shear_rate == 0:       # u_s = v_s t only without relaxation
+            return {}
         v_s = opts.shear_rate / math.sqrt(2.0)
         return dict(yield_time_theory=yield_time(0.0, v_s, Delta0, opts.T_a, rho, p))
-    return dict(contact_loss_time_theory=Delta0 / opts.extension_rate)
+    return dict(contact_loss_time_theory=Delta0 / opts.extension_rate) if opts.extension_rate else {}
 
 
 def _plot(data: np.ndarray, opts: Options, p: Parameters, rho: float, out_dir: Path) -> None:
