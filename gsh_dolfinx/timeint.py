@@ -319,7 +319,8 @@ class TimeStepper:
         if adaptive and atol == 0 and rtol == 0:
             raise ParameterError("atol = rtol = 0 leaves adaptive steps no tolerance (allowed: atol + rtol > 0)")
         t_span = t_end - self.t
-        eps = 1e-12 * max(abs(t_end), abs(t_span))
+        # a remainder below 1e-6 dt is the drift of summing many steps, not a step to take
+        eps = max(1e-12 * max(abs(t_end), abs(t_span)), 1e-6 * dt)
         if not self._times or self._times[-1] != self.t:     # a fresh start, not a continuation
             self._history, self._times = [self.model.w1.x.array.copy()], [self.t]
         if adaptive and self._resume_dt is not None:

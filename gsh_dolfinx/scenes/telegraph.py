@@ -31,7 +31,7 @@ from .. import theory as th
 from ..model import Fields, GSHModel, ModelSpec, VelocityBC
 from ..output import FieldWriter, integral
 from ..params import Parameters
-from ..timeint import TimeStepper, scheme
+from ..timeint import StepFailure, TimeStepper, scheme
 from ..validation import ParameterError, check_all, setting
 
 SUMMARY = "shear waves at ambient T_g against the telegraph dispersion c^2 q^2 = omega^2 + i omega lambda T_g"
@@ -172,8 +172,11 @@ def measure_modes(opts: Options, p: Parameters, log=print, comm: MPI.Comm = MPI.
             for a, store in zip(amplitude, samples):
                 store.append(a())
         t0 = time.perf_counter()
-        stepper.run(n_steps * dt * (1 + 1e-12), dt, on_step=record)
+        stepper.run(n_steps * dt, dt, on_step=record)
         wall = time.perf_counter() - t0
+        if stepper.stats.steps != n_steps:          # the fit needs equal steps
+            raise StepFailure(f"telegraph run at T_a = {T_a:g} took {stepper.stats.steps} steps, "
+                              f"not the {n_steps} equal steps its frequency fit needs")
         for pl, series in zip(plans, samples):
             start = int(np.ceil(pl.skip_time / dt)) + (10 if stepper.scheme.name == "bdf2" else 0)
             stride = max(1, int(0.3 / (max(abs(pl.roots)) * dt)))
