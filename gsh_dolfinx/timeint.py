@@ -162,7 +162,7 @@ class TimeStepper:
     """Advances a GSHModel in time with one scheme, fixed or adaptive steps."""
 
     def __init__(self, model: GSHModel, integrator: Scheme, solver_options: dict | None = None,
-                 max_reductions: int = 8, progress: bool = True, print_fn: Callable = print):
+                 max_reductions: int = 8, progress: bool = True, print_fn: Callable | None = None):
         if max_reductions < 0:
             raise ParameterError(f"max_reductions = {max_reductions} is out of range (allowed: >= 0)")
         self.model, self.scheme = model, integrator
@@ -170,7 +170,7 @@ class TimeStepper:
                                       model.is_linear, solver_options)
         self.max_reductions = max_reductions
         self.progress = progress
-        self.print = print_fn
+        self.print = print_fn or self._print_on_rank0
         self.comm = model.mesh.comm
         self.t = 0.0
         self.dt_prev: float | None = None
@@ -196,6 +196,10 @@ class TimeStepper:
     def total_stats(self) -> StepperStats:
         """Counts over every run of this stepper, including those before reset()."""
         return self.past_stats.plus(self.stats)
+
+    def _print_on_rank0(self, *args) -> None:
+        if self.comm.rank == 0:
+            print(*args, flush=True)
 
     # ----- one step -----
     def _prepare(self, dt: float) -> None:
