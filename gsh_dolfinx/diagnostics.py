@@ -146,6 +146,7 @@ class StateMonitor:
         self.n_owned = dg0.dofmap.index_map.size_local
         self.midpoints = dg0.tabulate_dof_coordinates()[: self.n_owned]
         self._was = {}
+        self._zero = fem.Constant(m.mesh, 0.0)
         self.indicators = [
             self._scalar("loss of contact (Delta <= 0)", "Delta", st.Delta, dg0,
                          lambda v: v <= 0.0, lambda v: v),
@@ -168,7 +169,9 @@ class StateMonitor:
 
     def _scalar(self, kind: str, name: str, expr, V, crossed, key) -> _Indicator:
         f = fem.Function(V, name=name)
-        return _Indicator(kind, f, expression(expr, V), crossed, key)
+        # adding a zero Constant on the mesh gives an expression that UFL simplified to a number
+        # (e.g. |u*| where no shear is solved) the mesh as its domain
+        return _Indicator(kind, f, expression(expr + self._zero, V), crossed, key)
 
     def fields(self) -> dict:
         """Indicator Functions (DG0) for output.FieldWriter: {name: (function, 'DG0')}; call check first."""

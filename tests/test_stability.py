@@ -303,6 +303,46 @@ def test_extension_through_loss_of_contact_is_finite_and_reported_when_Delta_cro
     assert first[0].places == [[0.5, 0.0, 0.0]]
 
 
+@pytest.mark.mpi
+def test_bar_pulled_apart_loses_contact_at_the_pulled_end_without_nan():
+    """A bar (v_x and Delta solved, P2/DG1) pulled at x = 1 faster than its tensile wave can carry
+    (V > c_p Delta0): Delta <= 0 first appears in the cell at the pulled end, within the time h/c_p
+    the front takes to cross it, and is reported there;
+    Newton converges every step; int Delta dx = Delta0 - V t holds exactly (2c-7xx integrated with the
+    test function 1 of DG1: d/dt int Delta = -[v]_0^1) through the loss of contact."""
+    import geometry
+    from gsh_dolfinx.model import VelocityBC
+    cells, V = 40, 0.1
+    mesh, _, facets = geometry.interval(MPI.COMM_WORLD, 1.0, cells)
+    Delta0 = th.isotropic_compression(1e4, RHO, P)
+    c_p = math.sqrt(1.5 * th.stiffness_B(RHO, P) * math.sqrt(Delta0) / RHO)   # d P/d Delta = 1.5 B sqrt(Delta)
+    assert V / c_p > Delta0          # the jump V/c_p in Delta at the end exceeds the prestress
+    spec = ModelSpec(mesh=mesh, facet_tags=facets, fields=Fields(velocity=("x",), compression=True),
+                     terms=frozenset(), params=P, rho0=RHO, Delta0=Delta0, T_a=0.0, degree=2,
+                     velocity_bcs=[VelocityBC("x", geometry.BOUNDARY["left"]),
+                                   VelocityBC("x", geometry.BOUNDARY["right"], lambda t: V)])
+    s = scheme("be")
+    m = GSHModel(spec, s.uses_old_flux, s.uses_history)
+    m.initial_state()
+    stepper = TimeStepper(m, s, progress=False)
+    monitor = StateMonitor(m, hessian=False, log=lambda s: None)
+    total = integral(m.state(m.w).Delta, mesh)
+    rows = []
+
+    def watch(t, k):
+        monitor.check(t)                 # raises LimitCrossed on NaN or Inf
+        rows.append((t, total()))
+    dt = 0.25 / cells / c_p
+    stepper.run(1.0 / c_p, dt, on_step=watch)
+    r = np.array(rows)
+    assert stepper.stats.rejected == 0
+    assert np.max(np.abs(r[:, 1] - (Delta0 - V * r[:, 0]))) < 1e-15
+    first = monitor.crossings[0]
+    # BE smears the jump over a cell: contact is lost in the end cell before the front has crossed it
+    assert first.kind.startswith("loss of contact") and first.time <= (1.0 / cells) / c_p
+    assert np.allclose(first.places[0], [1 - 0.5 / cells, 0, 0])
+
+
 # ----- 5. Coulomb yield -----
 
 @pytest.mark.mpi
