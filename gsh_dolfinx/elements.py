@@ -25,7 +25,7 @@ from mpi4py import MPI
 from . import theory as th
 from . import transport as tr
 from .compat import expression, function_space
-from .model import Fields, GSHModel, ModelSpec
+from .model import Fields, GSHModel, ModelSpec, StressControl
 from .output import FieldWriter
 from .params import Parameters
 from .timeint import TimeStepper, scheme
@@ -77,15 +77,15 @@ def hypoplastic_Lambda(v_s: float, rho: float, p: Parameters) -> float:
 def homogeneous_model(comm: MPI.Comm, p: Parameters, L: Callable[[float], np.ndarray], pressure: float,
                       T0: float, shear0: float = 0.0, integrator: str = "bdf2", rho: float | None = None,
                       fields: Fields = SHEAR_FIELDS, terms: frozenset[str] = SHEAR_TERMS,
-                      T_a: float = 0.0) -> GSHModel:
-    """A one-cell GSH model from an isotropic prestress P_Delta = pressure, T_g = T0 and u*_xy = shear0."""
+                      T_a: float = 0.0, stress_control: tuple[StressControl, ...] = ()) -> GSHModel:
+    """A one-cell GSH model from an isotropic prestress P_Delta = pressure, T_g = T0, first shear component shear0."""
     rho = p.rho_ref if rho is None else rho
     n_shear = len(fields.shear)
     spec = ModelSpec(
         mesh=one_cell_mesh(comm), fields=fields, terms=terms, params=p, rho0=rho,
         Delta0=th.isotropic_compression(pressure, rho, p), T_a=T_a, degree=1, T0=T0,
         shear0=lambda x: np.vstack([np.full(x.shape[1], shear0 if k == 0 else 0.0) for k in range(n_shear)]),
-        velocity_gradient=L)
+        velocity_gradient=L, stress_control=list(stress_control))
     s = scheme(integrator)
     model = GSHModel(spec, s.uses_old_flux, s.uses_history)
     model.initial_state()

@@ -192,4 +192,99 @@ def test_quasi_elastic_cycle_retraces_the_path_and_hypoplastic_does_not():
             assert gap < 1e-4
         else:
             assert gap > 1e-2
-    assert abs(ratios["quasi-elastic"]) < 1e-4 < 0.05 < abs(ratios["hypoplastic"])
+    assert abs(ratios["quasi-elastic"]) < 1e-4
+    assert abs(ratios["hypoplastic"]) > 0.05
+
+
+# ----- triaxial compression at constant lateral stress (mixed control, density evolving) -----
+
+def triaxial_ode(opts, p: Parameters):
+    """d/dt (s, Delta, T, rho) of axisymmetric compression, the lateral rate c from sigma_xx = target.
+
+    u* = s B and v* = v_B B with B = (2zz - xx - yy)/sqrt 6; L = diag(c, c, -rate), so
+    v_ll = 2c - rate and v_B = -sqrt(6)(c + rate)/3. sigma_xx (2c-2, 2c-2a with pi = P_Delta I -
+    2 A sqrt(Delta) u*) is linear in c through eta_g v* and zeta_g v_ll, so for T_g > 0 the
+    constraint gives c explicitly (an index-1 DAE). T_g: 2c-4 with the s_g = rho b T_g balance,
+    rho b dT/dt = eta1 v_s^2 + zeta1 v_ll^2 - R(T) + rho^2 b'(rho) T v_ll.
+    """
+    r, target, sq6 = opts.rate, opts.lateral_stress, math.sqrt(6.0)
+
+    def fac(rho, n):
+        return ((p.rho_cp - rho) / (p.rho_cp - p.rho_ref)) ** n
+
+    def lateral_rate(S, D, T, rho):
+        a, a1 = th.alpha(T, rho, p), th.alpha1(T, rho, p)
+        PD = th.elastic_pressure(D, abs(S), rho, p)
+        elastic = (1 - a) * (PD + 2 * th.stiffness_A(rho, p) * math.sqrt(D) * S / sq6) \
+            + th.seismic_pressure(T, rho, p) + a1 * PD * S / sq6
+        eta, zeta = p.eta1 * fac(rho, p.n_eta1) * T, p.zeta1 * fac(rho, p.n_zeta1) * T
+        return (elastic - target - eta * r / 3 + zeta * r) / (eta / 3 + 2 * zeta)
+
+    def rhs(t, y):
+        S, D, T, rho = y
+        c = lateral_rate(S, D, T, rho)
+        v_ll, v_B = 2 * c - r, -sq6 * (c + r) / 3
+        a, a1 = th.alpha(T, rho, p), th.alpha1(T, rho, p)
+        db = -p.a * p.b0 / p.rho_cp * (1 - rho / p.rho_cp) ** (p.a - 1)
+        source = (p.eta1 * fac(rho, p.n_eta1) * v_B**2 + p.zeta1 * fac(rho, p.n_zeta1) * v_ll**2
+                  - p.gamma0 * fac(rho, p.n_gamma0) * T - p.gamma1 * fac(rho, p.n_gamma1) * T**2
+                  + rho**2 * db * T * v_ll)
+        return [(1 - a) * v_B - th.lam(rho, p) * T * S,
+                -(1 - a) * v_ll + a1 * S * v_B - th.lam1(rho, p) * T * D,
+                source / (rho * th.b(rho, p)), -rho * v_ll]
+
+    def stress_ratio(S, D, T, rho):
+        """q/P = (sigma_zz - sigma_xx)/P with sigma_xx = target."""
+        c = lateral_rate(S, D, T, rho)
+        v_ll = 2 * c - r
+        a, a1 = th.alpha(T, rho, p), th.alpha1(T, rho, p)
+        PD = th.elastic_pressure(D, abs(S), rho, p)
+        eta, zeta = p.eta1 * fac(rho, p.n_eta1) * T, p.zeta1 * fac(rho, p.n_zeta1) * T
+        P_T = th.seismic_pressure(T, rho, p)
+        u_zz, v_zz = 2 * S / sq6, -2 * (c + r) / 3                    # u*_zz, v*_zz
+        sigma_zz = (1 - a) * (PD - 2 * th.stiffness_A(rho, p) * math.sqrt(D) * u_zz) + P_T \
+            - a1 * PD * u_zz - eta * v_zz - zeta * v_ll
+        P = (1 - a) * PD + P_T - zeta * v_ll
+        return (sigma_zz - target) / P
+    return rhs, stress_ratio
+
+
+@pytest.mark.mpi
+def test_triaxial_at_constant_lateral_stress_matches_independent_dae():
+    """u*, Delta, T_g, eps_v and q/P against axial strain from scipy Radau of the same equations."""
+    from gsh_dolfinx.scenes import triaxial
+    p = Parameters()
+    opts = triaxial.Options(rate=1.0, lateral_stress=5e4, density=1500.0, strain=0.01, strain_step=1e-5)
+    hist = triaxial.triaxial_history(opts, p, None, quiet)
+    s = hist["series"]
+    y0 = [0.0, th.isotropic_compression(triaxial.initial_pressure(opts, p), opts.density, p),
+          triaxial.initial_temperature(opts, p), opts.density]
+    rhs, stress_ratio = triaxial_ode(opts, p)
+    ref = solve_ivp(rhs, (0, s["t"][-1]), y0, method="Radau", t_eval=s["t"],
+                    rtol=1e-9, atol=[1e-15, 1e-15, 1e-13, 1e-10])
+    assert ref.status == 0
+    # the control holds the lateral total stress to Newton's tolerance
+    assert max(abs(s["sigma_xx"] / opts.lateral_stress - 1)) < 1e-7
+    # BDF2 at d eps_a = 1e-5, first step BE, errors relative to the maximum: measured 1.5e-5 (u*),
+    # 6e-6 (Delta), 2.4e-5 (q/P), 2.3e-5 (eps_v), 2e-7 (T_g)
+    eps_v = np.log(ref.y[3] / opts.density)
+    q_over_P = np.array([stress_ratio(*y) for y in ref.y.T])
+    for name, mine, expected in (("u_B", s["u_B"], ref.y[0]), ("Delta", s["Delta"], ref.y[1]),
+                                 ("q/P", s["q_over_P"], q_over_P),
+                                 ("T_g", s["T_g"], ref.y[2]), ("eps_v", s["eps_v"], eps_v)):
+        err = np.max(np.abs(mine - expected)) / np.max(np.abs(expected))
+        assert err < 1e-4, (name, err)
+    assert hist["snes_its_max"] <= 5
+
+
+@pytest.mark.mpi
+def test_triaxial_scene_writes_plot_fields_and_summary(tmp_path):
+    """The triaxial scene's run() writes triaxial.png and the DG0 fields and holds the lateral stress."""
+    from pathlib import Path
+    from gsh_dolfinx.scenes import triaxial
+    out = Path(MPI.COMM_WORLD.bcast(str(tmp_path), root=0))
+    result = triaxial.run(triaxial.Options(strain=0.002, strain_step=5e-5), Parameters(), out, quiet)
+    assert (out / "triaxial.png").exists()
+    for name in el.OUTPUT_FIELDS:
+        assert (out / f"{name}.xdmf").exists()
+    assert result["lateral_stress_rel_error"] < 1e-7

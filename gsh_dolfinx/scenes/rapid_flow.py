@@ -62,7 +62,7 @@ class Options:
     def rates(self) -> np.ndarray:
         """The shear rates v_s of the sweep, log-spaced, both ends included."""
         decades = math.log10(self.rate_max / self.rate_min)
-        n = max(2, int(round(decades * self.points_per_decade)) + 1)
+        n = max(2, round(decades * self.points_per_decade) + 1)
         return np.geomspace(self.rate_min, self.rate_max, n)
 
 

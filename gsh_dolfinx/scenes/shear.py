@@ -103,7 +103,7 @@ def shear_history(opts: Options, p: Parameters, out_dir: Path | None = None, log
             stepper.dt_prev = None                  # the rate jumps: restart BDF2 with one BE step
         direction[0] = sign
         strain["leg"] = leg
-        n = max(1, int(round(eps / opts.strain_step)))
+        n = max(1, round(eps / opts.strain_step))
         stepper.run(stepper.t + n * dt, dt, on_step=record)
     if opts.settle:
         strain["leg"] = SETTLE
