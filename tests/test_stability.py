@@ -463,3 +463,46 @@ def test_newton_failure_stops_cleanly_with_the_last_good_state_and_a_message(tmp
         steps = h5["Function/T_g"]
         (last,) = [steps[k][...] for k in steps]          # one write: the state at t = 0
     assert np.all(last == 1.0)
+
+
+def test_yield_stop_from_the_command_line_on_a_mesh_file_writes_the_indicator(tmp_path):
+    """`gsh run stability --set case=yield --set on_yield=stop --set mesh=bar.msh`: the run stops at
+    the first step past t_y = sqrt(2B/A) Delta0/v_s (2b-3 with u_s = v_s t at T_g = 0), exit 1, one
+    line; hessian_min_eig in the output is negative at that time and positive before."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import gmsh
+    import h5py
+    msh = tmp_path / "bar.msh"
+    gmsh.initialize()
+    gmsh.option.setNumber("General.Terminal", 0)
+    gmsh.model.add("bar")
+    a, b = gmsh.model.geo.addPoint(0, 0, 0), gmsh.model.geo.addPoint(1, 0, 0)
+    line = gmsh.model.geo.addLine(a, b)
+    gmsh.model.geo.mesh.setTransfiniteCurve(line, 4)
+    gmsh.model.geo.synchronize()
+    gmsh.model.addPhysicalGroup(1, [line], 1)
+    gmsh.model.mesh.generate(1)
+    gmsh.write(str(msh))
+    gmsh.model.remove()
+    out, dt, gamma_dot = tmp_path / "run", 1e-3, 0.1
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    proc = subprocess.run([sys.executable, "-m", "gsh_dolfinx", "run", "stability", "--set", "case=yield",
+                           "--set", "on_yield=stop", "--set", f"mesh={msh}", "--set", f"dt={dt}",
+                           "--set", f"shear_rate={gamma_dot}", "--set", "pressure=1e4", "--set", "t_end=1",
+                           "--out", str(out)], env=env, capture_output=True, text=True, timeout=600)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 1 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    Delta0 = th.isotropic_compression(1e4, RHO, P)
+    t_first = math.ceil(stability.yield_time(0.0, gamma_dot / math.sqrt(2), Delta0, 0.0, RHO, P) / dt) * dt
+    assert f"t = {t_first:.6g} s in 3 cell(s)" in lines[0] and "on_yield = stop" in lines[0]
+    assert json.loads((out / "summary.json").read_text())["status"] == "failed"
+    with h5py.File(out / "hessian_min_eig.h5") as h5:
+        steps = h5["Function/hessian_min_eig"]
+        by_time = sorted((float(k.replace("_", ".")), steps[k][...].ravel()) for k in steps)
+    assert by_time[-1][0] == pytest.approx(t_first) and np.all(by_time[-1][1] < 0)
+    assert all(np.all(v > 0) for t, v in by_time[:-1])
