@@ -10,7 +10,8 @@ going negative. SNES then solves the variational inequality T_g >= 0 with the
 reduced-space active-set Newton method `vinewtonrsls`: where the unconstrained
 Newton step would make T_g < 0 the bound becomes active and T_g = 0 exactly there
 (the physical elastic limit), instead of a negative temperature or a failed solve.
-`-gsh_snes_type newtonls` on the command line switches the bound off.
+`-gsh_snes_type newtonls` on the command line, or options={"snes_type": "newtonls"},
+switches the bound off.
 
 The defaults and a caller's `options` are put into PETSc's global options database
 only for the moment of `setFromOptions` and removed again, so one solver's settings
@@ -75,6 +76,7 @@ class NonlinearSolver:
         self.x = petsc_vec(w).copy()
         self._jacobian_ready = False
         self._settings = dict(DEFAULTS, **({"snes_type": "ksponly"} if linear else {}), **(options or {}))
+        self._explicit_type = (options or {}).get("snes_type")     # a caller's choice, kept by bound_below
         self.lower: PETSc.Vec | None = None       # variable bounds, once bound_below is called
         self.upper: PETSc.Vec | None = None
         self.snes = PETSc.SNES().create(w.function_space.mesh.comm)
@@ -101,15 +103,17 @@ class NonlinearSolver:
     def bound_below(self, dofs: np.ndarray, value: float = 0.0) -> bool:
         """Keep the unknowns at these owned local indices >= value (SNES VI); False if not applied.
 
-        Not applied to a linear (ksponly) solve, nor when the user chose a SNES type on
-        the command line that is not a VI solver.
+        Not applied to a linear (ksponly) solve, nor when a SNES type that is not a VI
+        solver was chosen on the command line or in the caller's options.
         """
         if self.linear:
             return False
         if self.lower is None:
+            chosen = self._explicit_type
             if PETSc.Options().hasName(PREFIX + "snes_type"):
-                if not PETSc.Options().getString(PREFIX + "snes_type").startswith("vi"):
-                    return False
+                chosen = PETSc.Options().getString(PREFIX + "snes_type")
+            if chosen is not None and not chosen.startswith("vi"):
+                return False
             self._settings["snes_type"] = VI_TYPE
             self._configure()
             self.snes.setConvergenceTest(self._converged)

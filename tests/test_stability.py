@@ -41,8 +41,9 @@ def simple_shear(gamma_dot: float):
 
 
 def model_of(fields, terms, integrator="be", cells=1, rho=RHO, Delta0=1e-4, T_a=0.0, T0=None,
-             u0=0.0, L=None, comm=MPI.COMM_SELF, degree=1, shear0=None):
-    """A GSHModel on the unit interval with the velocity gradient prescribed, and its stepper."""
+             u0=0.0, L=None, comm=MPI.COMM_SELF, degree=1, shear0=None, free=False):
+    """A GSHModel on the unit interval with the velocity gradient prescribed, and its stepper
+    (free: plain Newton, so that T_g is not bounded even where the bound is the default)."""
     mesh = create_unit_interval(comm, cells)
     spec = ModelSpec(mesh=mesh, fields=fields, terms=frozenset(terms), params=P, rho0=rho,
                      Delta0=Delta0, T_a=T_a, T0=T0, degree=degree,
@@ -51,7 +52,7 @@ def model_of(fields, terms, integrator="be", cells=1, rho=RHO, Delta0=1e-4, T_a=
     s = scheme(integrator)
     m = GSHModel(spec, s.uses_old_flux, s.uses_history)
     m.initial_state()
-    return m, TimeStepper(m, s, progress=False)
+    return m, TimeStepper(m, s, progress=False, solver_options={"snes_type": "newtonls"} if free else None)
 
 
 def mean_of(expr, m):
@@ -172,7 +173,8 @@ def test_temperature_bound_keeps_T_g_nonnegative_where_bdf2_undershoots_and_cn_h
     """dt = 1e3 tau_T: without the bound BDF2 gives T_g < 0 (or fails) and CN has no real root
     (Newton fails); with the bound T_g stays >= 0 and reaches exactly 0 (the VI solution)."""
     fields, terms = Fields(shear=("xy",), temperature=True), {"shear_relaxation"}
-    m, stepper = model_of(fields, terms, name, T0=1.0, u0=1e-3)
+    m, stepper = model_of(fields, terms, name, T0=1.0, u0=1e-3, free=True)
+    assert not bound_temperature(stepper.solver, m)
     st = m.state(m.w)
     dt = 1e3 * TAU
     if name == "cn":

@@ -165,7 +165,8 @@ def run(opts: Options, p: Parameters, out_dir: Path, log=print) -> dict:
     model = build_model(mesh, p, opts)
     model.initial_state()
     rho = density(p, opts)
-    stepper = TimeStepper(model, scheme(opts.integrator), progress=False, print_fn=log)
+    free = None if opts.bound_T else {"snes_type": "newtonls"}      # newtonls: no bound, also by default
+    stepper = TimeStepper(model, scheme(opts.integrator), solver_options=free, progress=False, print_fn=log)
     bounded = opts.bound_T and bound_temperature(stepper.solver, model)
     monitor = StateMonitor(model, on_yield=opts.on_yield, on_contact_loss=opts.on_contact_loss,
                            hessian=True, log=log)
