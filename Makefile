@@ -30,10 +30,10 @@ demo: setup
 
 # Serial pass over everything not slow, then the mpi-marked tests on 2 ranks
 # (tests/conftest.py skips unmarked tests there). No pytest cache under MPI:
-# two ranks would write it at once.
+# two ranks would write it at once. No colour: mpirun hands ranks a pty.
 test: setup
 	$(PYTHON) -m pytest -q -m "not slow" $(PYTEST_OK)
-	$(MPIRUN) $(PYTHON) -m pytest -q -p no:cacheprovider -m "mpi and not slow" $(PYTEST_OK)
+	$(MPIRUN) $(PYTHON) -m pytest -q -p no:cacheprovider --color=no -m "mpi and not slow" $(PYTEST_OK)
 
 test-slow: setup
 	$(PYTHON) -m pytest -q -m slow $(PYTEST_OK)
