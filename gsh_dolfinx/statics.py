@@ -77,6 +77,7 @@ class StaticProblem:
     fixed: dict[int, tuple[int, ...]] = field(default_factory=dict)   # marker -> fixed components
     tractions: dict[int, Callable] = field(default_factory=dict)     # marker -> (x, n) -> UFL 2-vector
     wall_friction: dict[int, Callable] = field(default_factory=dict)  # marker -> x -> mu_w(x), mobilised
+    settlement: dict[int, Callable] = field(default_factory=dict)     # marker -> numpy x -> U_y (fixed there)
     stress_scale: float = 0.0                          # pressure of the predictor's u_ref [Pa]
     degree: int = 2
 
@@ -191,6 +192,13 @@ class StaticSolver:
             facets = pb.facet_tags.find(marker)
             for c in comps:
                 Vc = self.V.sub(c)
+                if c == 1 and marker in pb.settlement:       # prescribed vertical motion (a sagging base)
+                    Vc_collapsed, _ = Vc.collapse()
+                    value = fem.Function(Vc_collapsed)
+                    value.interpolate(pb.settlement[marker])
+                    dofs = fem.locate_dofs_topological((Vc, Vc_collapsed), fdim, facets)
+                    bcs.append(fem.dirichletbc(value, dofs, Vc))
+                    continue
                 dofs = fem.locate_dofs_topological(Vc, fdim, facets)
                 bcs.append(fem.dirichletbc(PETSc.ScalarType(0.0), dofs, Vc))
         return bcs

@@ -99,16 +99,38 @@ def test_column_matches_uniaxial_ode():
     s_xx = evaluate(solver.project(solver.stress()[0, 0], degree=2), pts)
     ode_zz, ode_xx, ode_U = column_ode(H, z)
     scale = RHO * G * H
-    # sigma_zz is linear in z (P1 in a P2 projection): only the solver tolerance and projection remain
+    # the exact sigma_zz is linear in z, but pi of the P2 displacement is not a polynomial: its P2
+    # projection is off by 6e-4 rho g H (sigma_zz) and 2e-4 (sigma_xx) on this mesh (measured)
     assert np.max(np.abs(s_zz - ode_zz)) < 1e-3 * scale
     assert np.max(np.abs(s_xx - ode_xx)) < 1e-3 * scale
-    # U ~ (H - z)^(5/3) is not smooth at the free top: P2 on h = H/16 gives ~1e-4 relative (measured
-    # 3e-5); 1e-3 leaves room while a wrong energy exponent or K (>= 5 % change) fails it
+    # U ~ (H - z)^(5/3) is not smooth at the free top; P2 on h = H/16 gives 1e-5 relative (measured);
+    # 1e-4 leaves room, while an error of 1 % in the stiffness shifts U by 0.7 % and fails it
     U_fem = evaluate(Uz, pts)
-    assert np.max(np.abs(U_fem - ode_U)) < 1e-3 * np.max(np.abs(ode_U))
+    assert np.max(np.abs(U_fem - ode_U)) < 1e-4 * np.max(np.abs(ode_U))
     assert np.all(U_fem[1:] < 0)                         # settles downward
     base = solver.reaction(B["bottom"])
     assert abs(base - solver.weight_force()) < 1e-8 * solver.weight_force()
+
+
+@pytest.mark.mpi
+def test_uniform_settlement_is_a_rigid_shift():
+    """A base settling uniformly by d moves the column rigidly: same stress, U shifted by -d."""
+    W, H, d = 0.25, 1.0, 3e-5
+    mesh, _, ft = geometry.rectangle(MPI.COMM_WORLD, W, H, 0.125)
+    B = geometry.BOUNDARY
+
+    def column(settlement: dict) -> StaticSolver:
+        solver = StaticSolver(StaticProblem(mesh, ft, P, RHO, fixed={B["bottom"]: (0, 1), B["left"]: (0,),
+                                                                     B["right"]: (0,)},
+                                            settlement=settlement, stress_scale=RHO * G * H / 2))
+        assert solver.solve().converged
+        return solver
+    rigid, settled = column({}), column({B["bottom"]: lambda x: np.full(x.shape[1], -d)})
+    pts = np.array([[0.1, 0.2], [0.2, 0.8]])
+    s_rigid, s_settled = (evaluate(s.project(s.stress()[1, 1]), pts) for s in (rigid, settled))
+    # the energy depends on grad U only: the two solutions differ by the constant -d (Newton tolerance)
+    assert np.allclose(s_settled, s_rigid, rtol=1e-8)
+    assert np.allclose(settled.U.x.array[1::2] - rigid.U.x.array[1::2], -d, rtol=1e-6)
 
 
 # ----- patch test: homogeneous state under boundary traction -----

@@ -19,6 +19,7 @@ import numpy as np
 from mpi4py import MPI
 
 import geometry
+from .. import theory as th
 from ..params import Parameters
 from ..statics import (STANDARD_GRAVITY, StaticFields, StaticProblem, StaticSolver, evaluate, relative,
                        write_fields, yield_ratio_max)
@@ -43,6 +44,8 @@ class Options:
     shapes: str = setting("wedge,cone", "comma-separated shapes to run: wedge (plane strain), cone (axisymmetric)")
     samples: int = setting(101, "points of the base-pressure profile", 5, 10000)
     sweep: str = setting("", "comma-separated slope angles [deg] for an existence sweep (empty: none)")
+    sag: float = setting(0.0, "base sags by U_y = -sag H Delta_H (1 - r^2/R^2), Delta_H the compression at "
+                              "pressure rho g H (0: rigid base)", 0.0, 100.0)
 
     def __post_init__(self) -> None:
         check_all(self)
@@ -66,14 +69,21 @@ class Options:
         return [float(a) for a in self.sweep.split(",") if a.strip()]
 
 
-def build_solver(shape: str, radius: float, angle_deg: float, size: float, p: Parameters) -> StaticSolver:
-    """The static problem of one pile: axis on rollers, rough rigid base, free slope."""
+def build_solver(shape: str, radius: float, angle_deg: float, size: float, p: Parameters,
+                 sag: float = 0.0) -> StaticSolver:
+    """The static problem of one pile: axis on rollers, rough base (rigid or sagging), free slope."""
     mesh, _, facets = geometry.pile(MPI.COMM_WORLD, radius, angle_deg, size * radius)
     height = radius * math.tan(math.radians(angle_deg))
     P = geometry.PILE
+    rho_g_h = p.rho_ref * STANDARD_GRAVITY * height
+    depth = sag * height * th.isotropic_compression(rho_g_h, p.rho_ref, p)
+
+    def sagging(x):
+        return -depth * (1.0 - (x[0] / radius) ** 2)
     problem = StaticProblem(mesh, facets, p, p.rho_ref, axisymmetric=(shape == "cone"),
                             fixed={P["base"]: (0, 1), P["axis"]: (0,)},
-                            stress_scale=p.rho_ref * STANDARD_GRAVITY * height / 2)
+                            settlement={P["base"]: sagging} if sag > 0 else {},
+                            stress_scale=rho_g_h / 2)
     return StaticSolver(problem)
 
 
@@ -91,7 +101,7 @@ def dip_of(p_zz: np.ndarray) -> float:
 
 def solve_pile(shape: str, opts: Options, p: Parameters, angle_deg: float, log, out_dir=None) -> dict:
     """Solve one pile; its profile, dip, equilibrium errors and yield ratio."""
-    solver = build_solver(shape, opts.radius, angle_deg, opts.size, p)
+    solver = build_solver(shape, opts.radius, angle_deg, opts.size, p, opts.sag)
     report = solver.solve()
     result = dict(shape=shape, angle_deg=angle_deg, converged=report.converged, newton_its=report.newton_its)
     if not report.converged:

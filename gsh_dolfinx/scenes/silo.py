@@ -43,12 +43,12 @@ class Options:
 
     shape: str = setting("slot", "slot (plane strain) or cylinder (axisymmetric)", choices=("slot", "cylinder"))
     diameter: float = setting(1.0, "silo width / diameter D [m]", 0.0, 100.0, lo_open=True)
-    height: float = setting(10.0, "fill height in units of D", 2.0, 100.0)
+    height: float = setting(14.0, "fill height in units of D", 2.0, 100.0)
     size: float = setting(1.0 / 16, "mesh size in units of D", 0.005, 0.5)
     mu_w: float = setting(0.5, "wall friction coefficient mu_w", 0.0, 1.5, lo_open=True)
     overload: float = setting(0.5, "top overload q0 in units of rho g D", 0.0, 100.0)
     fade: float = setting(0.25, "depth over which wall friction fades in, in units of D", 0.0, 5.0, lo_open=True)
-    fit_top: float = setting(0.5, "depth where the Janssen fit starts, in units of D", 0.0, 50.0)
+    fit_top: float = setting(1.0, "depth where the Janssen fit starts, in units of D", 0.0, 50.0)
     fit_bottom: float = setting(1.5, "distance above the base where the fit ends, in units of D", 0.0, 50.0)
     depths: int = setting(121, "depths at which the cross-section is sampled", 10, 100000)
 
