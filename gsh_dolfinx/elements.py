@@ -21,6 +21,7 @@ import ufl
 from dolfinx import fem
 from dolfinx.mesh import Mesh, create_unit_interval
 from mpi4py import MPI
+from petsc4py import PETSc
 
 from . import theory as th
 from . import transport as tr
@@ -75,16 +76,17 @@ def hypoplastic_Lambda(v_s: float, rho: float, p: Parameters) -> float:
 
 
 def homogeneous_model(comm: MPI.Comm, p: Parameters, L: Callable[[float], np.ndarray], pressure: float,
-                      T0: float, shear0: float = 0.0, integrator: str = "bdf2", rho: float | None = None,
+                      T0: float, shear0: float | tuple[float, ...] = 0.0, integrator: str = "bdf2", rho: float | None = None,
                       fields: Fields = SHEAR_FIELDS, terms: frozenset[str] = SHEAR_TERMS,
                       T_a: float = 0.0, stress_control: tuple[StressControl, ...] = ()) -> GSHModel:
-    """A one-cell GSH model from an isotropic prestress P_Delta = pressure, T_g = T0, first shear component shear0."""
+    """A one-cell GSH model from an isotropic prestress P_Delta = pressure, T_g = T0, u* components shear0."""
     rho = p.rho_ref if rho is None else rho
     n_shear = len(fields.shear)
+    shear0 = tuple(np.atleast_1d(shear0)) + (0.0,) * n_shear
     spec = ModelSpec(
         mesh=one_cell_mesh(comm), fields=fields, terms=terms, params=p, rho0=rho,
         Delta0=th.isotropic_compression(pressure, rho, p), T_a=T_a, degree=1, T0=T0,
-        shear0=lambda x: np.vstack([np.full(x.shape[1], shear0 if k == 0 else 0.0) for k in range(n_shear)]),
+        shear0=lambda x: np.vstack([np.full(x.shape[1], shear0[k]) for k in range(n_shear)]),
         velocity_gradient=L, stress_control=list(stress_control))
     s = scheme(integrator)
     model = GSHModel(spec, s.uses_old_flux, s.uses_history)
@@ -106,9 +108,9 @@ def cell_expressions(model: GSHModel) -> dict[str, ufl.core.expr.Expr]:
 class CellProbe:
     """Reads the homogeneous state: the mean over cells of CELL_QUANTITIES, identical on every rank."""
 
-    def __init__(self, model: GSHModel):
+    def __init__(self, model: GSHModel, extra: dict[str, ufl.core.expr.Expr] | None = None):
         mesh = model.mesh
-        exprs = cell_expressions(model)
+        exprs = dict(cell_expressions(model), **(extra or {}))
         self.names = list(exprs)
         V = function_space(mesh, ufl.VectorElement("DG", mesh.ufl_cell(), 0, dim=len(exprs)))
         self.values = fem.Function(V)
@@ -141,6 +143,19 @@ def settle(stepper: TimeStepper, dt: float, t_end: float, growth: float = 1.3,
         dt *= growth
         steps += 1
     return steps
+
+
+def full_newton_steps(snes: PETSc.SNES) -> None:
+    """Switch one SNES to the basic (no) line search, leaving PETSc's global options as they were."""
+    opts = PETSc.Options()
+    key = snes.getOptionsPrefix() + "snes_linesearch_type"
+    old = opts.getString(key) if opts.hasName(key) else None
+    opts[key] = "basic"
+    snes.setFromOptions()
+    if old is None:
+        opts.delValue(key)
+    else:
+        opts[key] = old
 
 
 def relative_errors(measured: dict[str, float], expected: th.CriticalState) -> dict[str, float]:

@@ -18,6 +18,8 @@ from scipy.integrate import solve_ivp
 from gsh_dolfinx import elements as el
 from gsh_dolfinx import theory as th
 from gsh_dolfinx.compat import quiet_jit
+from gsh_dolfinx.model import Fields
+from gsh_dolfinx.timeint import TimeStepper, scheme
 from gsh_dolfinx.params import Parameters
 from gsh_dolfinx.scenes import shear
 
@@ -288,3 +290,75 @@ def test_triaxial_scene_writes_plot_fields_and_summary(tmp_path):
     for name in el.OUTPUT_FIELDS:
         assert (out / f"{name}.xdmf").exists()
     assert result["lateral_stress_rel_error"] < 1e-7
+
+
+# ----- Goldscheider rule: proportional strain paths give proportional stress paths -----
+
+GOLDSCHEIDER_FIELDS = Fields(shear=("xx-yy", "2zz-xx-yy"), compression=True, temperature=True, density=True)
+GOLDSCHEIDER_TERMS = el.SHEAR_TERMS | {"bulk_viscosity", "compression_heating"}
+
+
+def proportional_path(p: Parameters, L: np.ndarray, pressure: float, shear0: tuple, t_end: float,
+                      dt: float) -> dict:
+    """The stress tensor along a constant velocity gradient L from an initial elastic state."""
+    rate = np.sqrt(np.sum((0.5 * (L + L.T) - np.trace(L) / 3 * np.eye(3)) ** 2))
+    T0 = th.steady_temperature(rate, 0.0, p.rho_ref, p)
+    model = el.homogeneous_model(MPI.COMM_WORLD, p, lambda t: L, pressure, T0, shear0, "bdf2",
+                                 fields=GOLDSCHEIDER_FIELDS, terms=GOLDSCHEIDER_TERMS)
+    sigma = model.total_stress(model.state(model.w))
+    probe = el.CellProbe(model, {f"s{i}": sigma[i, i] for i in range(3)} | {"rho": model.state(model.w).rho})
+    stepper = TimeStepper(model, scheme("bdf2"), progress=False)
+    el.full_newton_steps(stepper.solver.snes)           # density block: see scenes/triaxial.py
+    rows = []
+    stepper.run(t_end, dt, on_step=lambda t, step: rows.append(probe()))
+    return {k: np.array([r[k] for r in rows]) for k in rows[0]}
+
+
+def quasi_static_ratio(L: np.ndarray, rho: float, p: Parameters) -> float:
+    """sigma_s/P of the stationary elastic strain of eq74 (from 2c-7xx, 2c-8) at density rho, T_g from 2c-4."""
+    v_ll = np.trace(L)
+    v_s = np.sqrt(np.sum((0.5 * (L + L.T) - v_ll / 3 * np.eye(3)) ** 2))
+    fac = (p.rho_cp - rho) / (p.rho_cp - p.rho_ref)
+    eta1, zeta1 = p.eta1 * fac**p.n_eta1, p.zeta1 * fac**p.n_zeta1
+    g0, g1 = p.gamma0 * fac**p.n_gamma0, p.gamma1 * fac**p.n_gamma1
+    db = -p.a * p.b0 / p.rho_cp * (1 - rho / p.rho_cp) ** (p.a - 1)
+    # steady 2c-4 with compression heating: g1 T^2 + (g0 - rho^2 b' v_ll) T = eta1 v_s^2 + zeta1 v_ll^2
+    lin = g0 - rho**2 * db * v_ll
+    T = (-lin + math.sqrt(lin**2 + 4 * g1 * (eta1 * v_s**2 + zeta1 * v_ll**2))) / (2 * g1)
+    a, a1 = th.alpha(T, rho, p), th.alpha1(T, rho, p)
+    u_c = (1 - a) * v_s / (th.lam(rho, p) * T)
+    Delta_c = (a1 * u_c * v_s - (1 - a) * v_ll) / (th.lam1(rho, p) * T)   # d_t Delta = 0 in 2c-7xx
+    PD = th.elastic_pressure(Delta_c, u_c, rho, p)
+    P = (1 - a) * PD + th.seismic_pressure(T, rho, p) - zeta1 * T * v_ll
+    sigma_s = (1 - a) * th.elastic_shear_stress(Delta_c, u_c, rho, p) + a1 * PD * u_c + eta1 * T * v_s
+    return sigma_s / P
+
+
+def test_goldscheider_proportional_strain_paths_give_proportional_stress_paths():
+    """Constant L with compaction from three initial stresses: one straight stress path, sigma*/sigma_s = -v*/v_s."""
+    p = Parameters()
+    L = np.diag([-1.0, 0.6, 0.3])                          # v_ll = -0.1: compaction, density rises
+    vstar = 0.5 * (L + L.T) - np.trace(L) / 3 * np.eye(3)
+    vstar /= np.sqrt(np.sum(vstar**2))
+    runs = [proportional_path(p, L, P0, u0, t_end=0.1, dt=4e-5)
+            for P0, u0 in ((1e4, (0.0, 0.0)), (1e5, (5e-4, -5e-4)), (3e4, (-1e-3, 0.0)))]
+    ends = []
+    for r in runs:
+        sig = np.array([r["s0"], r["s1"], r["s2"]]).T               # principal stresses along the path
+        P = sig.mean(axis=1)
+        dev = sig - P[:, None]
+        sigma_s = np.sqrt(np.sum(dev**2, axis=1))
+        # the deviatoric stress points along -v* (compression positive) once u* has relaxed
+        # (Lambda eps_s ~ 90, lambda1 T_g t ~ 27 relaxations): exact up to e^-27 and round-off
+        assert np.max(np.abs(dev[-1] / sigma_s[-1] + np.diag(vstar))) < 1e-6
+        late = slice(len(P) * 3 // 5, None)
+        # the path is a straight line from the origin: sigma_s/P constant while P grows by > 5 %
+        # (lag of u_c(rho(t)) behind its stationary value ~ d ln u_c/dt / (lambda T_g) ~ 3e-3)
+        ratio = sigma_s[late] / P[late]
+        assert P[-1] / P[late][0] > 1.05
+        assert np.ptp(ratio) / ratio.mean() < 1e-2
+        assert ratio[-1] == pytest.approx(quasi_static_ratio(L, r["rho"][-1], p), rel=1e-2)
+        ends.append(sig[-1])
+    # rho(t) is fixed by L alone, so all runs share one attractor: the same stress at the end
+    for end in ends[1:]:
+        assert np.max(np.abs(end - ends[0])) / np.abs(ends[0]).max() < 1e-6

@@ -21,13 +21,10 @@ from pathlib import Path
 
 import numpy as np
 import ufl
-from dolfinx import fem
 from mpi4py import MPI
-from petsc4py import PETSc
 
 from .. import elements as el
 from .. import theory as th
-from ..compat import expression, function_space
 from ..model import Fields, StressControl
 from ..params import Parameters
 from ..timeint import TimeStepper, scheme
@@ -86,7 +83,7 @@ def triaxial_history(opts: Options, p: Parameters, out_dir: Path | None = None, 
     exprs = dict(sigma_zz=sigma[2, 2], sigma_xx=sigma[0, 0], P=ufl.tr(sigma) / 3,
                  sigma_s=ufl.sqrt(ufl.inner(ufl.dev(sigma), ufl.dev(sigma))), u_B=st.ustar[2, 2] * np.sqrt(1.5),
                  Delta=st.Delta, T_g=st.T, rho=st.rho, L_xx=st.L[0, 0])
-    probe = _Probe(model, exprs)
+    probe = el.CellProbe(model, exprs)
     writer = el.field_writer(model, out_dir) if out_dir is not None else None
     rows = []
     stepper = TimeStepper(model, scheme(opts.integrator), progress=False)
@@ -95,11 +92,12 @@ def triaxial_history(opts: Options, p: Parameters, out_dir: Path | None = None, 
     # reports failure at the round-off floor. Full Newton steps stop there by the step tolerance
     # (the guess, the last state, is close). Set on the SNES: PETSc's global options keep the
     # first solver's values.
-    full_newton_steps(stepper.solver.snes)
+    el.full_newton_steps(stepper.solver.snes)
 
     def record(t: float, step: int) -> None:
         its = stepper.stats.snes_its_per_step[-1] if stepper.stats.snes_its_per_step else 0
-        rows.append([t, opts.rate * t, its] + list(probe().values()))
+        cell = probe()
+        rows.append([t, opts.rate * t, its] + [cell[k] for k in exprs])
         if writer is not None and step > 0 and step % opts.output_every == 0:
             writer.write(t)
     if writer is not None:
@@ -119,38 +117,6 @@ def triaxial_history(opts: Options, p: Parameters, out_dir: Path | None = None, 
     return dict(series=series, steps=stepper.stats.steps, snes_its_max=int(its.max()),
                 snes_its_mean=float(its.mean()), wall_time_s=wall,
                 fields=[pth.name for pth in writer.paths()] if writer is not None else [])
-
-
-def full_newton_steps(snes: PETSc.SNES) -> None:
-    """Switch one SNES to the basic (no) line search, leaving PETSc's global options as they were."""
-    opts = PETSc.Options()
-    key = snes.getOptionsPrefix() + "snes_linesearch_type"
-    old = opts.getString(key) if opts.hasName(key) else None
-    opts[key] = "basic"
-    snes.setFromOptions()
-    if old is None:
-        opts.delValue(key)
-    else:
-        opts[key] = old
-
-
-class _Probe:
-    """Cell values of named scalar expressions, reduced over ranks (as elements.CellProbe)."""
-
-    def __init__(self, model, exprs: dict):
-        mesh = model.mesh
-        self.names = list(exprs)
-        V = function_space(mesh, ufl.VectorElement("DG", mesh.ufl_cell(), 0, dim=len(exprs)))
-        self.f = fem.Function(V)
-        self.expr = expression(ufl.as_vector(list(exprs.values())), V)
-        self.comm = mesh.comm
-        self.n_local = mesh.topology.index_map(mesh.topology.dim).size_local
-        self.n_cells = self.comm.allreduce(self.n_local, op=MPI.SUM)
-
-    def __call__(self) -> dict[str, float]:
-        self.f.interpolate(self.expr)
-        local = self.f.x.array[: self.n_local * len(self.names)].reshape(-1, len(self.names)).sum(axis=0)
-        return dict(zip(self.names, (self.comm.allreduce(local, op=MPI.SUM) / self.n_cells).tolist()))
 
 
 def plot(series: dict, opts: Options, path: Path) -> None:
