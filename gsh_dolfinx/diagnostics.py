@@ -148,7 +148,7 @@ class StateMonitor:
         self._was = {}
         self._zero = fem.Constant(m.mesh, 0.0)
         self.indicators = [
-            self._scalar("loss of contact (Delta <= 0)", "Delta", st.Delta, dg0,
+            self._scalar("loss of contact (Delta <= 0)", "contact_Delta", st.Delta, dg0,
                          lambda v: v <= 0.0, lambda v: v),
             # pi_s/P_Delta over sqrt(2A/B): reaches its maximum 1 at the yield and falls beyond
             # it (softening branch), so it is written out but cannot tell a crossing itself.
