@@ -171,7 +171,8 @@ def test_relaxation_converges_at_the_schemes_order_to_the_closed_form(name, orde
 @pytest.mark.parametrize("name", ["bdf2", "cn"])
 def test_temperature_bound_keeps_T_g_nonnegative_where_bdf2_undershoots_and_cn_has_no_root(name):
     """dt = 1e3 tau_T: without the bound BDF2 gives T_g < 0 (or fails) and CN has no real root
-    (Newton fails); with the bound T_g stays >= 0 and reaches exactly 0 (the VI solution)."""
+    (Newton fails); with the bound T_g stays >= 0 and reaches exactly 0 (the VI solution), and u*
+    then follows each scheme's recurrence without relaxation, across zero."""
     fields, terms = Fields(shear=("xy",), temperature=True), {"shear_relaxation"}
     m, stepper = model_of(fields, terms, name, T0=1.0, u0=1e-3, free=True)
     assert not bound_temperature(stepper.solver, m)
@@ -192,14 +193,25 @@ def test_temperature_bound_keeps_T_g_nonnegative_where_bdf2_undershoots_and_cn_h
     h = history(m2, stepper2, 4 * dt, dt, st2.T, st2.shear[0])
     assert np.all(np.isfinite(h)) and h[:, 1].min() >= 0.0
     assert h[-1, 1] == 0.0          # the bound is active: the elastic limit exactly
+    # where T_g = 0 the strain no longer relaxes and the scheme's own history shows (the overshoot):
+    u = h[:, 2]
+    if name == "bdf2":              # step 2 with T_g = 0: (3/2 u2 - 2 u1 + 1/2 u0)/dt = 0
+        assert h[2, 1] == 0.0 and u[2] == pytest.approx((2 * u[1] - 0.5 * u[0]) / 1.5, rel=1e-9)
+    else:                           # step 1 with T_g = 0: u1 = u0 (1 - lambda T0 dt/2)
+        assert h[1, 1] == 0.0 and u[1] == pytest.approx(u[0] * (1 - LAM * 1.0 * dt / 2), rel=1e-9)
+    assert u.min() < 0.0            # u* carried across zero: neither scheme is safe here
 
 
-def test_default_integrator_of_the_stability_scene_is_l_stable_and_monotone():
-    """The scene's default is BE, the only one of the three with 0 <= R(z) <= 1 for every z >= 0."""
-    assert stability.Options().integrator == "be" and scheme("be").l_stable
-    z = np.geomspace(1e-3, 1e8, 50)
-    assert np.all((amplification("be", 1.0, 1) >= 0))
-    assert np.all(1 / (1 + z) <= 1) and np.all(np.abs((1 - z / 2) / (1 + z / 2))[z > 1e4] > 0.999)
+def test_default_integrator_of_the_stability_scene_is_safe_at_dt_1e3_tau(tmp_path):
+    """The scene's defaults (BE, T_g bound on) at dt = 1e3 tau_T: T_g falls monotonically and stays
+    >= 0, u* never changes sign (BDF2 and CN both carry it across zero here, see the test above
+    and demos/stability/stiff_relaxation.py), and the scene writes its plot and fields."""
+    opts = stability.Options(dt=1e3 * TAU, t_end=1e4 * TAU)
+    assert opts.integrator == "be" and opts.bound_T
+    result = stability.run(opts, P, tmp_path, log=lambda *a: None)
+    assert result["T_monotone"] and result["T_min"] >= 0.0 and result["u_sign_changes"] == 0
+    assert result["T_bound"] and result["rejected"] == 0
+    assert (tmp_path / "stability.png").exists() and (tmp_path / "T_g.xdmf").exists()
 
 
 # ----- 2. T_g -> 0 and T_g = 0 exactly -----
