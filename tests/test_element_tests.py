@@ -362,3 +362,23 @@ def test_goldscheider_proportional_strain_paths_give_proportional_stress_paths()
     # rho(t) is fixed by L alone, so all runs share one attractor: the same stress at the end
     for end in ends[1:]:
         assert np.max(np.abs(end - ends[0])) / np.abs(ends[0]).max() < 1e-6
+
+
+@pytest.mark.slow
+def test_transient_shear_converges_at_second_order():
+    """BDF2 (BE start) against the Radau reference: the error falls like d_eps^2 when d_eps is halved."""
+    p = Parameters()
+    rho = p.rho_ref
+    errors = []
+    for step in (4e-5, 2e-5, 1e-5, 5e-6):
+        opts = shear.Options(rate=1.0, pressure=2e4, shear0=2e-4, T0_fraction=0.01, strain=0.01,
+                             unload_strain=0.0, strain_step=step, settle=False)
+        series = shear_of(opts, p)
+        y0 = [opts.shear0, th.isotropic_compression(opts.pressure, rho, p),
+              opts.T0_fraction * th.steady_temperature(el.shear_rate(opts.rate), 0.0, rho, p)]
+        ref = solve_ivp(shear_ode(opts.rate, p, rho), (0, series["t"][-1]), y0, method="Radau",
+                        t_eval=series["t"], rtol=1e-12, atol=1e-17)
+        errors.append(np.max(np.abs(series["u_xy"] - ref.y[0])) / np.max(np.abs(ref.y[0])))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    # second order; the single BE start step contributes at the same order (local dt^2)
+    assert np.all(orders > 1.8), (errors, orders)
