@@ -5,9 +5,9 @@ structure: the velocity is not solved, its gradient L(t) is prescribed
 (ModelSpec.velocity_gradient), and the strain, T_g (and rho) blocks are DG0 on a
 one-cell mesh (degree = 1). The residual is the same as in any other scene, so these
 tests check the local part of the equations (2c-2, 2c-4, 2c-7xx, 2c-8) against the
-closed forms of theory.py. On several MPI ranks all but one rank own no cell; every
-cell value is an integral over the mesh divided by its volume, summed over ranks,
-so every rank reads the same numbers.
+closed forms of theory.py. On several MPI ranks all but one rank own no cell; a cell
+value is the mean over the owned cells' DG0 values, reduced over ranks, so every rank
+reads the same numbers.
 """
 
 from __future__ import annotations
@@ -135,7 +135,10 @@ def field_writer(model: GSHModel, out_dir: Path) -> FieldWriter:
 
 def settle(stepper: TimeStepper, dt: float, t_end: float, growth: float = 1.3,
            on_step: Callable[[float, int], None] | None = None) -> int:
-    """Run to t_end with steps growing geometrically from dt (steady states of BE/BDF2 are exact for any dt)."""
+    """Run to t_end with steps growing geometrically from dt (steady states of BE/BDF2 are exact for any dt).
+
+    For BDF2 keep growth below 1 + sqrt 2 (zero stability of the variable-step formula).
+    """
     steps = 0
     while stepper.t < t_end * (1 - 1e-12):
         h = min(dt, t_end - stepper.t)
