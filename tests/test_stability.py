@@ -234,24 +234,30 @@ def test_T_g_zero_exactly_stays_zero_and_heating_from_zero_reaches_2c_6():
     assert h[-1, 1] == pytest.approx(T_ss, rel=1e-8)
 
 
-def test_degenerate_diffusion_into_cold_grains_keeps_T_g_nonnegative():
-    """div(kappa1 T_g grad T_g) spreading into T_g = 0 (the porous-medium front): with the bound
-    T_g >= 0 everywhere, finite, and the heat that has not relaxed has moved into the cold half."""
-    m, stepper = model_of(Fields(temperature=True), {"heat_diffusion"}, "be", cells=40, degree=1, T0=0.0)
+@pytest.mark.parametrize("bounded", [False, True])
+def test_degenerate_diffusion_into_cold_grains_keeps_T_g_nonnegative(bounded):
+    """div(kappa1 T_g grad T_g) spreading into T_g = 0 (the porous-medium front) on P1: plain Newton
+    undershoots below zero ahead of the front (Galerkin P1 is not monotone); with the bound T_g >= 0
+    everywhere, finite, and heat has moved into the cold half."""
+    m, stepper = model_of(Fields(temperature=True), {"heat_diffusion"}, "be", cells=40, degree=1, T0=0.0,
+                          free=not bounded)
     V, dofs = m.W.sub(m.block("T")).collapse()
     x = V.tabulate_dof_coordinates()[:, 0]
     m.w.x.array[dofs] = np.where(x < 0.5, 1e-2, 0.0)
     m.w1.x.array[:] = m.w.x.array
     m.w2.x.array[:] = m.w.x.array
-    assert bound_temperature(stepper.solver, m)
+    assert bound_temperature(stepper.solver, m) == bounded
     T = ufl.split(m.w)[m.block("T")]
     xs = ufl.SpatialCoordinate(m.mesh)[0]
     cold = integral(ufl.conditional(ufl.gt(xs, 0.5), T, 0.0), m.mesh)
+    lowest = []
     # diffusivity kappa1 T/(rho b) ~ 1.5e-5/1.5 = 1e-5 m^2/s at T = 1e-2: a front of ~0.03 m in 0.1 s
-    stepper.run(0.1, 2e-3)
-    assert np.all(np.isfinite(m.w.x.array))
-    assert m.w.x.array[dofs].min() >= 0.0
-    assert cold() > 0.0
+    stepper.run(0.1, 2e-3, on_step=lambda t, k: lowest.append(m.w.x.array[dofs].min()))
+    assert np.all(np.isfinite(m.w.x.array)) and cold() > 0.0
+    if bounded:
+        assert min(lowest) >= 0.0
+    else:                           # measured -1.4e-4, 1.4 % of the hot T_g
+        assert min(lowest) < -1e-3 * 1e-2
 
 
 # ----- 3. density extremes -----
