@@ -139,6 +139,7 @@ def plot_profiles(piles: list[dict], path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    ax.plot([0, 1], [1, 0], "k:", label="local overburden rho g h(r)")
     for k, res in enumerate(piles):
         if not res["converged"]:
             continue
