@@ -233,6 +233,6 @@ class StateMonitor:
         return found
 
     def summary(self) -> dict:
-        """The first crossing of each kind, for summary.json."""
+        """Each crossing as first seen (a limit crossed again after a recovery counts again), for summary.json."""
         return {"crossings": [dict(kind=c.kind, time=c.time, cells=c.cells, places=c.places,
                                    worst=c.worst) for c in self.crossings]}
