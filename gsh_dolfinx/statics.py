@@ -35,11 +35,14 @@ fully mobilised frictional wall); see docs/scenes/statics.md.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import ufl
 from dolfinx import fem, geometry as dgeom
+from dolfinx.mesh import Mesh
+from dolfinx.mesh import MeshTagsMetaClass as MeshTags
 import dolfinx.fem.petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -51,6 +54,7 @@ from .output import FieldWriter
 from .params import Parameters
 from .validation import ParameterError
 
+Expr = ufl.core.expr.Expr
 PREFIX = "gsh_statics_"
 STANDARD_GRAVITY = 9.81
 
@@ -68,8 +72,8 @@ class StaticFields:
 class StaticProblem:
     """Mesh, material and boundary data of one static stress problem."""
 
-    mesh: object
-    facet_tags: object
+    mesh: Mesh
+    facet_tags: MeshTags
     params: Parameters
     rho: float
     gravity: float = STANDARD_GRAVITY                  # |g| [m/s^2], pointing to -y
@@ -105,12 +109,7 @@ class StaticReport:
     load_norm: float
 
 
-def displacement_3d(U) -> ufl.core.expr.Expr:
-    """The 3-vector (U_x, U_y, 0) (axisymmetric: (U_r, U_z, 0))."""
-    return ufl.as_vector([U[0], U[1], 0])
-
-
-def strain(U, axisymmetric: bool) -> ufl.core.expr.Expr:
+def strain(U: Expr, axisymmetric: bool) -> Expr:
     """u = sym grad U as a 3 x 3 tensor: plane strain, or (r, z, theta) with hoop strain U_r/r."""
     g = ufl.grad(U)
     e = ufl.sym(g)
@@ -118,19 +117,19 @@ def strain(U, axisymmetric: bool) -> ufl.core.expr.Expr:
     return ufl.as_matrix([[e[0, 0], e[0, 1], 0], [e[1, 0], e[1, 1], 0], [0, 0, hoop]])
 
 
-def volume_weight(mesh, axisymmetric: bool):
+def volume_weight(mesh: Mesh, axisymmetric: bool) -> Expr | float:
     """2 pi r for axisymmetric integrals (forces in N), 1 in plane strain (N per metre depth)."""
     return 2 * np.pi * ufl.SpatialCoordinate(mesh)[0] if axisymmetric else 1.0
 
 
-def tangent_stress(eps, u_ref: fem.Constant, rho: float, p: Parameters) -> ufl.core.expr.Expr:
+def tangent_stress(eps: Expr, u_ref: fem.Constant, rho: float, p: Parameters) -> Expr:
     """Linearised stress -H(u_ref) : eps about the strain u_ref (a Constant: the predictor)."""
     H = mat.energy_hessian(u_ref, rho, p)
     i, j, k, l = ufl.indices(4)
     return ufl.as_tensor(-H[i, j, k, l] * eps[k, l], (i, j))
 
 
-def normal_3d(mesh) -> ufl.core.expr.Expr:
+def normal_3d(mesh: Mesh) -> Expr:
     """Outward unit normal as a 3-vector."""
     n = ufl.FacetNormal(mesh)
     return ufl.as_vector([n[0], n[1], 0])
@@ -139,7 +138,7 @@ def normal_3d(mesh) -> ufl.core.expr.Expr:
 class StaticSolver:
     """Equilibrium div(pi(sym grad U)) = rho g for a displacement U, with SNES Newton."""
 
-    def __init__(self, problem: StaticProblem):
+    def __init__(self, problem: StaticProblem) -> None:
         self.pb = pb = problem
         mesh = pb.mesh
         self.V = fem.VectorFunctionSpace(mesh, ("Lagrange", pb.degree))
@@ -158,15 +157,15 @@ class StaticSolver:
         self._nonlinear = self._residual(self.elastic_stress_of)
 
     # ----- the weak form -----
-    def elastic_stress_of(self, eps) -> ufl.core.expr.Expr:
+    def elastic_stress_of(self, eps: Expr) -> Expr:
         """pi(u) from the energy (material.elastic_stress)."""
         return mat.elastic_stress(eps, self.pb.rho, self.pb.params)
 
-    def strain(self, U=None) -> ufl.core.expr.Expr:
+    def strain(self, U: Expr | None = None) -> Expr:
         """u = sym grad U (3 x 3) of the current displacement (or of U)."""
         return strain(self.U if U is None else U, self.pb.axisymmetric)
 
-    def stress(self) -> ufl.core.expr.Expr:
+    def stress(self) -> Expr:
         """pi of the current displacement (3 x 3, positive in compression)."""
         return self.elastic_stress_of(self.strain())
 
@@ -277,7 +276,7 @@ class StaticSolver:
         return StaticReport(ok, its, res, f0)
 
     # ----- post-processing -----
-    def integrate(self, expr, marker: int | None = None) -> float:
+    def integrate(self, expr: Expr, marker: int | None = None) -> float:
         """int expr (2 pi r) dx, or over the facets with marker, summed over ranks."""
         measure = self.dx if marker is None else self.ds(marker)
         value = fem.assemble_scalar(form(expr * self.weight * measure))
@@ -303,7 +302,7 @@ class StaticSolver:
         value = fem.assemble_scalar(form(F))
         return -pb.mesh.comm.allreduce(value, op=MPI.SUM)
 
-    def project(self, expr, degree: int = 1) -> fem.Function:
+    def project(self, expr: Expr, degree: int = 1) -> fem.Function:
         """L2 projection of a scalar expression onto continuous P_degree (plain dx)."""
         V = fem.FunctionSpace(self.pb.mesh, ("Lagrange", degree))
         u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
@@ -339,7 +338,7 @@ def relative(a: float, b: float) -> float:
     return abs(a - b) / abs(b)
 
 
-def cell_maximum(expr, mesh) -> float:
+def cell_maximum(expr: Expr, mesh: Mesh) -> float:
     """Maximum over cells of a scalar expression interpolated into DG0, over all ranks."""
     V = fem.FunctionSpace(mesh, ("DG", 0))
     f = fem.Function(V)
@@ -349,7 +348,7 @@ def cell_maximum(expr, mesh) -> float:
     return mesh.comm.allreduce(local, op=MPI.MAX)
 
 
-def write_fields(solver: StaticSolver, out_dir) -> list[str]:
+def write_fields(solver: StaticSolver, out_dir: Path) -> list[str]:
     """XDMF/HDF5 of U (P1), pi (DG0, positive in compression), P_Delta and the Coulomb yield ratio."""
     pb = solver.pb
     pi = solver.stress()

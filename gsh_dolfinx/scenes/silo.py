@@ -31,7 +31,7 @@ from ..statics import (STANDARD_GRAVITY, StaticFields, StaticProblem, StaticSolv
                        write_fields, yield_ratio_max)
 from ..validation import ParameterError, check_all, setting
 
-SUMMARY = ("silo with frictional walls: <sigma_zz> saturates with depth, Janssen length fitted; "
+SUMMARY = ("silo with frictional walls: the mean sigma_zz saturates with depth, Janssen length fitted; "
            "solves the displacement U (T_g = 0)")
 FIELDS = StaticFields()
 TERMS = frozenset({"gravity"})
