@@ -157,7 +157,7 @@ def test_critical_state_is_independent_of_the_initial_state():
 
 def loop_residual(series: dict) -> float:
     """u*_xy after a load/unload cycle back to eps = 0, over its value at the reversal."""
-    i_r = int(np.nonzero(series["leg"] == shear.LOAD)[0][-1])
+    i_r = shear.first_reversal(series)
     return float(series["u_xy"][-1] / series["u_xy"][i_r])
 
 
@@ -176,7 +176,7 @@ def test_quasi_elastic_cycle_retraces_the_path_and_hypoplastic_does_not():
         T = th.steady_temperature(v_s, 0.0, p.rho_ref, p)
         if regime == "quasi-elastic":
             assert p.gamma1 * T < 1e-5 * p.gamma0               # T_g = eta1 v_s^2/gamma0: deep in the regime
-        opts = shear.Options(rate=rate, T0_fraction=1.0, strain=E, unload_strain=E, strain_step=E / 400,
+        opts = shear.Options(rate=rate, T0_fraction=1.0, strain=E, unload_strain=E, cycles=1, strain_step=E / 400,
                              settle=False)
         series = shear_of(opts, p)
         Lam = el.hypoplastic_Lambda(v_s, p.rho_ref, p)

@@ -75,9 +75,20 @@ def test_scene_writes_plot_fields_and_summary(tmp_path):
     assert "reversal_slopes" in result
 
 
+def test_cycles_alternate_unloading_and_reloading():
+    """cycles = 3: unload, reload, unload, reload, unload by unload_strain; eps ends at strain - unload_strain."""
+    opts = shear.Options(strain=0.002, unload_strain=5e-4, cycles=3, strain_step=5e-5, settle=False)
+    series = shear.shear_history(opts, Parameters(), None, quiet)["series"]
+    legs = series["leg"]
+    changes = legs[1:][legs[1:] != legs[:-1]]
+    assert list(changes) == [shear.UNLOAD, shear.RELOAD, shear.UNLOAD, shear.RELOAD, shear.UNLOAD]
+    assert series["eps"][-1] == pytest.approx(opts.strain - opts.unload_strain, rel=1e-9)
+    assert series["eps_s"][-1] == pytest.approx(opts.strain + 5 * opts.unload_strain, rel=1e-9)
+
+
 def test_bad_options_are_rejected():
     """Out-of-range options raise ParameterError with one line naming the option."""
-    for kwargs in (dict(rate=-1.0), dict(strain=0.0), dict(integrator="rk4"), dict(fit_points=1)):
+    for kwargs in (dict(rate=-1.0), dict(strain=0.0), dict(integrator="rk4"), dict(fit_points=1), dict(cycles=0)):
         with pytest.raises(ParameterError) as info:
             shear.Options(**kwargs)
         assert next(iter(kwargs)) in str(info.value) and "\n" not in str(info.value)

@@ -4,10 +4,12 @@ A sample at isotropic prestress P_Delta (Delta0 from theory.isotropic_compressio
 granular temperature T0 is sheared, v_x = gamma_dot y, so L = [[0, gamma_dot, 0], 0, 0]
 and v_s = gamma_dot/sqrt 2. The velocity is not solved: the one-cell DG0 model
 evolves u*_xy, Delta and T_g by 2c-8, 2c-7xx and 2c-4 and the stress is 2c-2/2c-2a.
-Density is constant (v_ll = 0). The run has up to three legs:
+Density is constant (v_ll = 0). The run has these legs:
 
 1. loading: gamma_dot > 0 up to the shear strain eps_s = `strain` (eps_s = int v_s dt);
-2. unloading (if `unload_strain` > 0): gamma_dot reversed for eps_s = `unload_strain`;
+2. unloading (if `unload_strain` > 0): gamma_dot reversed for eps_s = `unload_strain`,
+   then, for `cycles` > 1, reloading and unloading by the same strain in turn
+   (`cycles` unloading legs in all);
 3. settling (if `settle`): the last rate kept, steps growing geometrically, until many
    relaxation times have passed; the end state is compared with the critical state
    (3b-3a with the full total stress, theory.critical_state).
@@ -36,7 +38,7 @@ SUMMARY = "homogeneous simple shear: approach to the critical state, rate indepe
 FIELDS = el.SHEAR_FIELDS
 TERMS = el.SHEAR_TERMS
 
-LOAD, UNLOAD, SETTLE = 0, 1, 2
+LOAD, UNLOAD, SETTLE, RELOAD = 0, 1, 2, 3
 SKIP = 6        # steps after a reversal left out of the slope fit (see reversal_slopes)
 
 
@@ -51,6 +53,8 @@ class Options:
                                  0.0, 100.0, lo_open=True)
     strain: float = setting(0.01, "shear strain eps_s = int v_s dt of the loading leg", 0.0, 10.0, lo_open=True)
     unload_strain: float = setting(0.004, "shear strain of the reversed leg (0: monotonic)", 0.0, 10.0)
+    cycles: int = setting(2, "unloading legs, each but the last followed by reloading by unload_strain",
+                          1, 1000)
     strain_step: float = setting(1e-5, "strain increment per step during the legs", 1e-9, 1e-2)
     integrator: str = setting("bdf2", "time integrator", choices=("be", "cn", "bdf2"))
     settle: bool = setting(True, "continue at the last rate to the steady (critical) state",
@@ -97,7 +101,10 @@ def shear_history(opts: Options, p: Parameters, out_dir: Path | None = None, log
     record(0.0, 0)
     dt = opts.strain_step / v_s
     t0 = time.perf_counter()
-    legs = [(LOAD, 1.0, opts.strain)] + ([(UNLOAD, -1.0, opts.unload_strain)] if opts.unload_strain > 0 else [])
+    legs = [(LOAD, 1.0, opts.strain)]
+    if opts.unload_strain > 0:
+        for k in range(opts.cycles):
+            legs += [(RELOAD, 1.0, opts.unload_strain)] * (k > 0) + [(UNLOAD, -1.0, opts.unload_strain)]
     for leg, sign, eps in legs:
         if sign != direction[0]:
             stepper.dt_prev = None                  # the rate jumps: restart BDF2 with one BE step
@@ -127,10 +134,15 @@ def final_state(series: dict) -> dict[str, float]:
     return {k: float(series[k][-1]) for k in el.CELL_QUANTITIES}
 
 
+def first_reversal(series: dict) -> int:
+    """Index of the last point of the first loading leg."""
+    return int(np.nonzero(series["leg"] == UNLOAD)[0][0]) - 1
+
+
 def reversal_slopes(series: dict, opts: Options, p: Parameters) -> dict[str, float]:
     """d u_s/d eps just before and after the reversal (cubic fits) against (1-alpha) -/+ Lambda u_s (3b-3)."""
     leg, eps, u = series["leg"], series["eps"], series["u_xy"]
-    i_r = int(np.nonzero(leg == LOAD)[0][-1])               # last loading point = reversal
+    i_r = first_reversal(series)
     n = opts.fit_points
     # The first step after the jump of gamma_dot is a BE step (BDF2 restarts); its O(dt^2) error
     # becomes, through BDF2's parasitic root 1/3, a shift of the later points that settles within a
@@ -165,13 +177,13 @@ def plot(series: dict, crit: th.CriticalState, slopes: dict | None, opts: Option
     ax_s.axhline(crit.P / 1e3, color="C1", ls=":", lw=1)
     ax_s.set(xlabel="signed shear strain eps = int sign(gamma_dot) v_s dt", ylabel="stress [kPa]",
              title=f"simple shear, gamma_dot = {opts.rate:g} /s")
-    ax_s.legend(fontsize=8)
+    ax_s.legend(fontsize=7, loc="lower left")
     ax_u.plot(eps, series["u_xy"][legs] * 1e3, label="u*_xy")
     ax_u.plot(eps, series["Delta"][legs] * 1e3, label="Delta")
     ax_u.axhline(crit.u_s * 1e3, color="C0", ls=":", lw=1)
     ax_u.axhline(crit.Delta * 1e3, color="C1", ls=":", lw=1)
     if slopes is not None:
-        i_r = int(np.nonzero(series["leg"] == LOAD)[0][-1])
+        i_r = first_reversal(series)
         e_r, u_r = series["eps"][i_r], series["u_xy"][i_r]
         de = np.linspace(-1, 1, 3) * 0.08 * max(opts.unload_strain, 1e-6)
         for key, ls in (("loading_theory", "--"), ("unloading_theory", "-.")):
