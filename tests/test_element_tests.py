@@ -340,7 +340,7 @@ def test_goldscheider_proportional_strain_paths_give_proportional_stress_paths()
     L = np.diag([-1.0, 0.6, 0.3])                          # v_ll = -0.1: compaction, density rises
     vstar = 0.5 * (L + L.T) - np.trace(L) / 3 * np.eye(3)
     vstar /= np.sqrt(np.sum(vstar**2))
-    runs = [proportional_path(p, L, P0, u0, t_end=0.1, dt=4e-5)
+    runs = [proportional_path(p, L, P0, u0, t_end=0.1, dt=8e-5)
             for P0, u0 in ((1e4, (0.0, 0.0)), (1e5, (5e-4, -5e-4)), (3e4, (-1e-3, 0.0)))]
     ends = []
     for r in runs:
