@@ -45,7 +45,11 @@ def configure(scene_name: str, settings: dict[str, str], params_file: str | None
             raise ParameterError(f"unknown name '{name}' for scene '{scene_name}' (scene options: "
                                  f"{', '.join(option_names)}; material parameters: see 'gsh params')")
     base = Parameters.from_toml(params_file) if params_file else Parameters()
-    return scene, base.replace(**material), replace(scene.Options(), options)
+    params, opts = base.replace(**material), replace(scene.Options(), options)
+    check = getattr(scene, "check", None)
+    if check is not None:
+        check(params, opts)       # input that needs the material too (e.g. density against rho_cp)
+    return scene, params, opts
 
 
 def run_scene(scene_name: str, settings: dict[str, str], out: str | Path | None = None,

@@ -26,7 +26,7 @@ from mpi4py import MPI
 from dolfinx import fem
 
 from .model import GSHModel
-from .nonlinear import NonlinearSolver, SolveStats
+from .nonlinear import NonlinearSolver, SolveStats, bound_temperature
 from .validation import ParameterError
 
 
@@ -168,6 +168,7 @@ class TimeStepper:
         self.model, self.scheme = model, integrator
         self.solver = NonlinearSolver(model.residual, model.jacobian, model.w, model.bcs,
                                       model.is_linear, solver_options)
+        bound_temperature(self.solver, model)   # T_g >= 0 where solved; opt out: snes_type newtonls
         self.max_reductions = max_reductions
         self.progress = progress
         self.print = print_fn or self._print_on_rank0
