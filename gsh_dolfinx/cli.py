@@ -90,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     quiet_jit()
     try:
         run_scene(args.scene, settings, args.out, args.params, checkpoint_every=args.checkpoint_every)
+    except ParameterError as err:            # input only a running scene can check (e.g. its steps)
+        _error(f"gsh: error: {err}")
+        return 2
     except StepFailure as err:
         _error(f"gsh: run stopped: {err}")
         return 1
