@@ -110,6 +110,17 @@ class TimeSeries:
                 csv.writer(fh).writerow([f"{v:.17g}" for v in values])
 
 
+def write_table(path: Path, columns: list[str], rows, comm: MPI.Comm) -> None:
+    """Write a whole CSV table at once from rank 0 (series kept in memory during the run)."""
+    if comm.rank == 0:
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        with open(tmp, "w", newline="") as fh:
+            out = csv.writer(fh)
+            out.writerow(columns)
+            out.writerows([f"{v:.17g}" for v in row] for row in rows)
+        os.replace(tmp, path)
+
+
 def integral(expr: ufl.core.expr.Expr, mesh) -> Callable[[], float]:
     """A compiled integral of expr over the mesh, summed over ranks when called."""
     from .compat import form

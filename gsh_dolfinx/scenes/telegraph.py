@@ -29,7 +29,7 @@ from mpi4py import MPI
 import geometry
 from .. import theory as th
 from ..model import Fields, GSHModel, ModelSpec, VelocityBC
-from ..output import FieldWriter, integral
+from ..output import FieldWriter, integral, write_table
 from ..params import Parameters
 from ..timeint import StepFailure, TimeStepper, scheme
 from ..validation import ParameterError, check_all, setting
@@ -141,8 +141,12 @@ def build_model(mesh, facet_tags, opts: Options, p: Parameters, Delta0: float, i
     return GSHModel(spec, s.uses_old_flux, s.uses_history)
 
 
-def measure_modes(opts: Options, p: Parameters, log=print, comm: MPI.Comm = MPI.COMM_WORLD) -> list[dict]:
-    """Run every T_a with all modes superposed, fit the modal amplitudes, compare with the roots."""
+def measure_modes(opts: Options, p: Parameters, log=print, comm: MPI.Comm = MPI.COMM_WORLD,
+                  out_dir=None) -> list[dict]:
+    """Run every T_a with all modes superposed, fit the modal amplitudes, compare with the roots.
+
+    With out_dir, the amplitude series of each T_a go to amplitudes_T_a=<value>.csv.
+    """
     rho = p.rho_ref
     Delta0 = th.isotropic_compression(opts.pressure, rho, p)
     mesh, _, facets = geometry.interval(comm, opts.length, opts.cells)
@@ -188,6 +192,9 @@ def measure_modes(opts: Options, p: Parameters, log=print, comm: MPI.Comm = MPI.
                     rel_error=abs(omega_m - omega_t) / abs(omega_t),
                     regime=regime(omega_t), c=th.telegraph_speed(Delta0, T_a, rho, p),
                     steps=stepper.stats.steps, dt=dt, wall_time_s=wall))
+        if out_dir is not None:
+            write_table(out_dir / f"amplitudes_T_a={T_a:g}.csv", ["t"] + [f"a(q={q:.6g})" for q in qs],
+                        zip(dt * np.arange(n_steps + 1), *samples), comm)
         log(f"  T_a = {T_a:8.2e} m^2/s^2: {stepper.stats.steps:6d} steps of {dt:.2e} s in {wall:5.2f} s")
     return results
 
@@ -253,6 +260,7 @@ def travelling_pulse(opts: Options, p: Parameters, out_dir, log=print, comm: MPI
     stepper.run(t_end, dt, on_step=observe)
     wall = time.perf_counter() - t0
     times, centres, peaks = map(np.array, (times, centres, peaks))
+    write_table(out_dir / "pulse_track.csv", ["t", "peak_position", "peak_u*_xy"], zip(times, centres, peaks), comm)
     keep = times > 0.2 * t_end                       # after the start-up transient
     speed = np.polyfit(times[keep], centres[keep], 1)[0]
     decay = -1.0 / np.polyfit(centres[keep], np.log(peaks[keep]), 1)[0] if T_a > 0 else np.inf
@@ -366,7 +374,7 @@ def table(modes: list[dict]) -> str:
 def run(opts: Options, p: Parameters, out_dir, log=print) -> dict:
     """The scene: dispersion sweep, travelling pulse, work-precision study; plots and summary data."""
     log("telegraph: standing shear modes at ambient T_g, GSH against c^2 q^2 = omega^2 + i omega lambda T_a")
-    modes = measure_modes(opts, p, log)
+    modes = measure_modes(opts, p, log, out_dir=out_dir)
     max_err = max(r["rel_error"] for r in modes)
     log(table(modes))
     log(f"max_rel_error = {max_err:.2e}")
