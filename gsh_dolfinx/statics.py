@@ -152,7 +152,7 @@ class StaticSolver:
         Delta_ref = th.isotropic_compression(pb.stress_scale, pb.rho, pb.params)
         self.Delta_ref = Delta_ref
         # a Constant, not a literal: UFL would simplify the zero deviator of a literal into 0/0
-        u_ref = fem.Constant(mesh, -Delta_ref / 3 * np.eye(3))
+        self.u_ref = u_ref = fem.Constant(mesh, -Delta_ref / 3 * np.eye(3))
         self._predictor = self._residual(lambda e: tangent_stress(e, u_ref, pb.rho, pb.params))
         self._nonlinear = self._residual(self.elastic_stress_of)
 
@@ -165,13 +165,17 @@ class StaticSolver:
         """u = sym grad U (3 x 3) of the current displacement (or of U)."""
         return strain(self.U if U is None else U, self.pb.axisymmetric)
 
+    def elastic_strain(self) -> Expr:
+        """The elastic strain u: sym grad U (the packing was unstrained at U = 0)."""
+        return self.strain()
+
     def stress(self) -> Expr:
         """pi of the current displacement (3 x 3, positive in compression)."""
-        return self.elastic_stress_of(self.strain())
+        return self.elastic_stress_of(self.elastic_strain())
 
     def _residual(self, stress_of: Callable) -> ufl.Form:
         pb, w, W = self.pb, self.w, self.weight
-        sig = stress_of(self.strain())
+        sig = stress_of(self.elastic_strain())
         F = ufl.inner(sig, self.strain(w)) * W * self.dx
         F += pb.rho * ufl.dot(self.g_vec, w) * W * self.dx
         x, n2 = ufl.SpatialCoordinate(pb.mesh), ufl.FacetNormal(pb.mesh)
@@ -356,12 +360,91 @@ def write_fields(solver: StaticSolver, out_dir: Path) -> list[str]:
         "U": (solver.U, "P1"),
         "pi": (pi, "DG0"),
         "P_Delta": (ufl.tr(pi) / 3, "DG0"),
-        "yield_ratio": (mat.coulomb_yield_ratio(solver.strain(), pb.rho, pb.params), "DG0")})
+        "yield_ratio": (mat.coulomb_yield_ratio(solver.elastic_strain(), pb.rho, pb.params), "DG0")})
     writer.write(0.0)
     return [path.name for path in writer.paths()]
 
 
 def yield_ratio_max(solver: StaticSolver) -> float:
     """Largest (pi_s/P_Delta)/sqrt(2A/B) over cells: above 1 the state is outside the Coulomb cone."""
-    return cell_maximum(mat.coulomb_yield_ratio(solver.strain(), solver.pb.rho, solver.pb.params),
+    return cell_maximum(mat.coulomb_yield_ratio(solver.elastic_strain(), solver.pb.rho, solver.pb.params),
                         solver.pb.mesh)
+
+
+class StagedStaticSolver(StaticSolver):
+    """A body built in stages: each cell is stress-free when placed, u = sym grad U - (sym grad U at placement).
+
+    Cells not yet placed carry no weight and only a soft linear stiffness `soft` (1e-6 of the
+    secant modulus at the predictor's compression), so that U stays defined there; they
+    follow the placed material and exert forces of relative size ~1e-6 on it. The strain
+    at placement is stored in DG2 (exact for plane strain with P2, where sym grad U is P1).
+    Each stage starts from an incremental linear predictor with the tangent at an isotropic
+    compression whose pressure grows with the stage (stress_scale k/stages): the exact
+    tangent would be zero in the cells just placed and near the old free surface.
+    """
+
+    def __init__(self, problem: StaticProblem) -> None:
+        if problem.tractions or problem.wall_friction or problem.settlement:
+            raise ParameterError("staged construction supports gravity and fixed boundaries only "
+                                 "(allowed: no tractions, wall_friction or settlement)")
+        mesh = problem.mesh
+        self.active = fem.Function(fem.FunctionSpace(mesh, ("DG", 0)))
+        self.placed = fem.Function(fem.TensorFunctionSpace(mesh, ("DG", 2), shape=(3, 3)))
+        self.soft = fem.Constant(mesh, 0.0)
+        super().__init__(problem)
+        self.soft.value = 1e-6 * problem.stress_scale / self.Delta_ref
+        self._placing = expression(self.strain(), self.placed.function_space)
+
+    def elastic_strain(self) -> Expr:
+        """u = sym grad U - sym grad U at placement."""
+        return self.strain() - self.placed
+
+    def _residual(self, stress_of: Callable) -> ufl.Form:
+        pb, w, W, chi = self.pb, self.w, self.weight, self.active
+        F = chi * ufl.inner(stress_of(self.elastic_strain()), self.strain(w)) * W * self.dx
+        F += chi * pb.rho * ufl.dot(self.g_vec, w) * W * self.dx
+        F += (1 - chi) * self.soft * ufl.inner(self.strain(), self.strain(w)) * W * self.dx
+        return F
+
+    def weight_force(self) -> float:
+        """Weight of the placed material."""
+        return self.integrate(self.active * self.pb.rho * self.pb.gravity)
+
+    def place(self, cells: np.ndarray) -> None:
+        """Mark local cells as placed now: stress-free at the current U."""
+        dofmap = self.placed.function_space.dofmap
+        bs = dofmap.index_map_bs
+        current = fem.Function(self.placed.function_space)
+        current.interpolate(self._placing)
+        current.x.scatter_forward()
+        for c in cells:
+            d = dofmap.cell_dofs(c)
+            idx = (bs * d[:, None] + np.arange(bs)[None, :]).ravel()
+            self.placed.x.array[idx] = current.x.array[idx]
+            self.active.x.array[self.active.function_space.dofmap.cell_dofs(c)] = 1.0
+
+    def build(self, stage_cells: MeshTags, stages: int, rtol: float = 1e-10,
+              max_it: int = 25) -> list[StaticReport]:
+        """Place the cells tagged k at stage k = 1..stages (stress-free) and solve after each stage."""
+        pb, w, W, chi = self.pb, self.w, self.weight, self.active
+        U_prev = fem.Function(self.V)
+        dU = self.U                                          # the unknown of the predictor
+        F_increment = (ufl.replace(self._nonlinear, {self.U: U_prev})
+                       + chi * ufl.inner(tangent_stress(self.strain(dU), self.u_ref, pb.rho, pb.params),
+                                         self.strain(w)) * W * self.dx
+                       + (1 - chi) * self.soft * ufl.inner(self.strain(dU), self.strain(w)) * W * self.dx)
+        reports = []
+        for k in range(1, stages + 1):
+            self.place(stage_cells.find(k))
+            Delta_k = th.isotropic_compression(pb.stress_scale * k / stages, pb.rho, pb.params)
+            self.u_ref.value = -Delta_k / 3 * np.eye(3)
+            f0 = self.load_norm()
+            U_prev.x.array[:] = self.U.x.array
+            self.U.x.array[:] = 0.0
+            self._run(F_increment, rtol * f0, 3)
+            self.U.x.array[:] += U_prev.x.array
+            ok, its, res = self._run(self._nonlinear, rtol * f0, max_it)
+            reports.append(StaticReport(ok, its, res, f0))
+            if not ok:
+                break
+        return reports

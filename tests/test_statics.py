@@ -133,6 +133,29 @@ def test_uniform_settlement_is_a_rigid_shift():
     assert np.allclose(settled.U.x.array[1::2] - rigid.U.x.array[1::2], -d, rtol=1e-6)
 
 
+@pytest.mark.mpi
+def test_staged_column_is_hydrostatic():
+    """A column built in 4 layers (each stress-free when placed) carries sigma_zz = rho g (H_k - z) at every stage."""
+    from dolfinx.mesh import compute_midpoints, meshtags
+    from gsh_dolfinx.statics import StagedStaticSolver
+    W, H, N = 0.25, 1.0, 4
+    mesh, _, ft = geometry.silo(MPI.COMM_WORLD, W, H, 0.0625)      # structured: layer tops are mesh lines
+    S = geometry.SILO
+    n = mesh.topology.index_map(2).size_local + mesh.topology.index_map(2).num_ghosts
+    cells = np.arange(n, dtype=np.int32)
+    layer = np.minimum(np.floor(compute_midpoints(mesh, 2, cells)[:, 1] / H * N).astype(np.int32) + 1, N)
+    solver = StagedStaticSolver(StaticProblem(mesh, ft, P, RHO, fixed={S["bottom"]: (0, 1), S["axis"]: (0,),
+                                                                       S["wall"]: (0,)}, stress_scale=RHO * G * H / 2))
+    reports = solver.build(meshtags(mesh, 2, cells, layer), N)
+    assert len(reports) == N and all(r.converged for r in reports)
+    z = np.linspace(0.05, 0.95, 7)
+    s_zz = evaluate(solver.project(solver.stress()[1, 1], degree=2), np.c_[np.full_like(z, W / 2), z])
+    # statically determinate: the stress of the last stage is the column's, whatever the history;
+    # unplaced cells exert forces ~1e-6 (soft stiffness) and the projection errs by ~6e-4 rho g H
+    assert np.max(np.abs(s_zz - RHO * G * (H - z))) < 1e-3 * RHO * G * H
+    assert abs(solver.reaction(S["bottom"]) - solver.weight_force()) < 1e-5 * solver.weight_force()
+
+
 # ----- patch test: homogeneous state under boundary traction -----
 
 @pytest.mark.mpi

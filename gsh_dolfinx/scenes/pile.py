@@ -21,8 +21,8 @@ from mpi4py import MPI
 import geometry
 from .. import theory as th
 from ..params import Parameters
-from ..statics import (STANDARD_GRAVITY, StaticFields, StaticProblem, StaticSolver, evaluate, relative,
-                       write_fields, yield_ratio_max)
+from ..statics import (STANDARD_GRAVITY, StagedStaticSolver, StaticFields, StaticProblem, StaticReport,
+                       StaticSolver, evaluate, relative, write_fields, yield_ratio_max)
 from ..validation import ParameterError, check_all, setting
 
 SUMMARY = ("static sand pile (wedge and cone, rigid rough base): base-pressure profile and dip; "
@@ -44,6 +44,10 @@ class Options:
     shapes: str = setting("wedge,cone", "comma-separated shapes to run: wedge (plane strain), cone (axisymmetric)")
     samples: int = setting(101, "points of the base-pressure profile", 5, 10000)
     sweep: str = setting("", "comma-separated slope angles [deg] for an existence sweep (empty: none)")
+    history: str = setting("at_once", "how the pile is built: at_once (gravity on a stress-free pile), "
+                                      "point_source (self-similar piles grown from the apex), rain (horizontal layers)",
+                           choices=("at_once", "point_source", "rain"))
+    stages: int = setting(10, "construction stages (point_source, rain)", 2, 1000)
     sag: float = setting(0.0, "base sags by U_y = -sag H Delta_H (1 - r^2/R^2), Delta_H the compression at "
                               "pressure rho g H (0: rigid base)", 0.0, 100.0)
 
@@ -70,9 +74,11 @@ class Options:
 
 
 def build_solver(shape: str, radius: float, angle_deg: float, size: float, p: Parameters,
-                 sag: float = 0.0) -> StaticSolver:
+                 sag: float = 0.0, history: str = "at_once", stages: int = 1) -> StaticSolver:
     """The static problem of one pile: axis on rollers, rough base (rigid or sagging), free slope."""
-    mesh, _, facets = geometry.pile(MPI.COMM_WORLD, radius, angle_deg, size * radius)
+    mesh, cells, facets = geometry.pile(MPI.COMM_WORLD, radius, angle_deg, size * radius,
+                                        stages if history != "at_once" else 1,
+                                        "rain" if history == "rain" else "point_source")
     height = radius * math.tan(math.radians(angle_deg))
     P = geometry.PILE
     rho_g_h = p.rho_ref * STANDARD_GRAVITY * height
@@ -84,7 +90,21 @@ def build_solver(shape: str, radius: float, angle_deg: float, size: float, p: Pa
                             fixed={P["base"]: (0, 1), P["axis"]: (0,)},
                             settlement={P["base"]: sagging} if sag > 0 else {},
                             stress_scale=rho_g_h / 2)
-    return StaticSolver(problem)
+    if history == "at_once":
+        return StaticSolver(problem)
+    solver = StagedStaticSolver(problem)
+    solver.stage_cells = cells                  # cell tag k = the part placed at stage k
+    return solver
+
+
+def solve_for(solver: StaticSolver, opts: Options) -> StaticReport:
+    """Solve at once, or build the pile stage by stage; the report of the last solve."""
+    if opts.history == "at_once":
+        return solver.solve()
+    reports = solver.build(solver.stage_cells, opts.stages)
+    last = reports[-1]
+    converged = last.converged and len(reports) == opts.stages
+    return StaticReport(converged, sum(r.newton_its for r in reports), last.residual, last.load_norm)
 
 
 def base_pressure(solver: StaticSolver, radius: float, samples: int) -> tuple[np.ndarray, np.ndarray]:
@@ -101,8 +121,8 @@ def dip_of(p_zz: np.ndarray) -> float:
 
 def solve_pile(shape: str, opts: Options, p: Parameters, angle_deg: float, log, out_dir=None) -> dict:
     """Solve one pile; its profile, dip, equilibrium errors and yield ratio."""
-    solver = build_solver(shape, opts.radius, angle_deg, opts.size, p, opts.sag)
-    report = solver.solve()
+    solver = build_solver(shape, opts.radius, angle_deg, opts.size, p, opts.sag, opts.history, opts.stages)
+    report = solve_for(solver, opts)
     result = dict(shape=shape, angle_deg=angle_deg, converged=report.converged, newton_its=report.newton_its)
     if not report.converged:
         log(f"  {shape} {angle_deg:g} deg: no converged elastic state (|F| = {report.residual:.2e})")
@@ -156,7 +176,7 @@ def plot_profiles(piles: list[dict], path) -> None:
 
 def run(opts: Options, p: Parameters, out_dir, log=print) -> dict:
     """The scene: each shape at opts.angle_deg, plot and fields; then the optional angle sweep."""
-    log(f"pile: static GSH stress, slope {opts.angle_deg:g} deg, rigid rough base")
+    log(f"pile: static GSH stress, slope {opts.angle_deg:g} deg, rigid rough base, built {opts.history}")
     piles = [solve_pile(shape, opts, p, opts.angle_deg, log, out_dir) for shape in opts.shape_list()]
     plot_profiles(piles, out_dir / "base_pressure.png")
     sweep = [solve_pile(shape, opts, p, a, log) for shape in opts.shape_list() for a in opts.sweep_angles()]
