@@ -1,13 +1,12 @@
-"""Homogeneous element tests: one cell, the velocity gradient prescribed, the GSH forms unchanged.
+"""Homogeneous element tests: one cell per rank, the velocity gradient prescribed, the GSH forms unchanged.
 
 A homogeneous sample (simple shear, triaxial, rapid flow at one rate) has no spatial
 structure: the velocity is not solved, its gradient L(t) is prescribed
 (ModelSpec.velocity_gradient), and the strain, T_g (and rho) blocks are DG0 on a
-one-cell mesh (degree = 1). The residual is the same as in any other scene, so these
+mesh of identical cells, one per rank (degree = 1; see sample_mesh). The residual is the same as in any other scene, so these
 tests check the local part of the equations (2c-2, 2c-4, 2c-7xx, 2c-8) against the
-closed forms of theory.py. On several MPI ranks all but one rank own no cell; a cell
-value is the mean over the owned cells' DG0 values, reduced over ranks, so every rank
-reads the same numbers.
+closed forms of theory.py. A cell value is the mean over all cells' DG0 values,
+reduced over ranks, so every rank reads the same numbers.
 """
 
 from __future__ import annotations
@@ -21,7 +20,6 @@ import ufl
 from dolfinx import fem
 from dolfinx.mesh import Mesh, create_unit_interval
 from mpi4py import MPI
-from petsc4py import PETSc
 
 from . import theory as th
 from . import transport as tr
@@ -38,9 +36,14 @@ CELL_QUANTITIES = ("T_g", "u_s", "Delta", "P", "sigma_s", "u_xy", "sigma_xy")
 OUTPUT_FIELDS = ("P", "sigma_s", "u_s", "Delta", "T_g")
 
 
-def one_cell_mesh(comm: MPI.Comm) -> Mesh:
-    """The unit interval as a single cell (a homogeneous sample)."""
-    return create_unit_interval(comm, 1)
+def sample_mesh(comm: MPI.Comm) -> Mesh:
+    """The unit interval with one cell per rank: every cell holds the same homogeneous sample.
+
+    One cell in all would leave a rank without cells, and dolfinx 0.5 crashes collapsing a
+    sub-space there (which the engine does to bound T_g). The cells are independent copies
+    (DG0 unknowns, no coupling), so results are identical on any number of ranks.
+    """
+    return create_unit_interval(comm, comm.size)
 
 
 def simple_shear(gamma_dot: Callable[[float], float]) -> Callable[[float], np.ndarray]:
@@ -79,12 +82,12 @@ def homogeneous_model(comm: MPI.Comm, p: Parameters, L: Callable[[float], np.nda
                       T0: float, shear0: float | tuple[float, ...] = 0.0, integrator: str = "bdf2", rho: float | None = None,
                       fields: Fields = SHEAR_FIELDS, terms: frozenset[str] = SHEAR_TERMS,
                       T_a: float = 0.0, stress_control: tuple[StressControl, ...] = ()) -> GSHModel:
-    """A one-cell GSH model from an isotropic prestress P_Delta = pressure, T_g = T0, u* components shear0."""
+    """A homogeneous GSH model from an isotropic prestress P_Delta = pressure, T_g = T0, u* components shear0."""
     rho = p.rho_ref if rho is None else rho
     n_shear = len(fields.shear)
     shear0 = tuple(np.atleast_1d(shear0)) + (0.0,) * n_shear
     spec = ModelSpec(
-        mesh=one_cell_mesh(comm), fields=fields, terms=terms, params=p, rho0=rho,
+        mesh=sample_mesh(comm), fields=fields, terms=terms, params=p, rho0=rho,
         Delta0=th.isotropic_compression(pressure, rho, p), T_a=T_a, degree=1, T0=T0,
         shear0=lambda x: np.vstack([np.full(x.shape[1], shear0[k]) for k in range(n_shear)]),
         velocity_gradient=L, stress_control=list(stress_control))
@@ -148,17 +151,14 @@ def settle(stepper: TimeStepper, dt: float, t_end: float, growth: float = 1.3,
     return steps
 
 
-def full_newton_steps(snes: PETSc.SNES) -> None:
-    """Switch one SNES to the basic (no) line search, leaving PETSc's global options as they were."""
-    opts = PETSc.Options()
-    key = snes.getOptionsPrefix() + "snes_linesearch_type"
-    old = opts.getString(key) if opts.hasName(key) else None
-    opts[key] = "basic"
-    snes.setFromOptions()
-    if old is None:
-        opts.delValue(key)
-    else:
-        opts[key] = old
+def time_stepper(model: GSHModel, integrator: str, full_newton: bool = False) -> TimeStepper:
+    """A quiet TimeStepper for a homogeneous model, optionally with full Newton steps (no line search).
+
+    `full_newton`: for models with a density block, whose round-off (rho/dt ~ 1e8) lies above
+    Newton's relative tolerance, where a backtracking line search reports a false failure.
+    """
+    options = {"snes_linesearch_type": "basic"} if full_newton else None
+    return TimeStepper(model, scheme(integrator), solver_options=options, progress=False)
 
 
 def relative_errors(measured: dict[str, float], expected: th.CriticalState) -> dict[str, float]:

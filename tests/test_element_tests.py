@@ -19,7 +19,6 @@ from gsh_dolfinx import elements as el
 from gsh_dolfinx import theory as th
 from gsh_dolfinx.compat import quiet_jit
 from gsh_dolfinx.model import Fields
-from gsh_dolfinx.timeint import TimeStepper, scheme
 from gsh_dolfinx.params import Parameters
 from gsh_dolfinx.scenes import shear
 
@@ -307,8 +306,7 @@ def proportional_path(p: Parameters, L: np.ndarray, pressure: float, shear0: tup
                                  fields=GOLDSCHEIDER_FIELDS, terms=GOLDSCHEIDER_TERMS)
     sigma = model.total_stress(model.state(model.w))
     probe = el.CellProbe(model, {f"s{i}": sigma[i, i] for i in range(3)} | {"rho": model.state(model.w).rho})
-    stepper = TimeStepper(model, scheme("bdf2"), progress=False)
-    el.full_newton_steps(stepper.solver.snes)           # density block: see scenes/triaxial.py
+    stepper = el.time_stepper(model, "bdf2", full_newton=True)    # density block: see elements.time_stepper
     rows = []
     stepper.run(t_end, dt, on_step=lambda t, step: rows.append(probe()))
     return {k: np.array([r[k] for r in rows]) for k in rows[0]}

@@ -1,7 +1,7 @@
 """Steady homogeneous simple shear over many decades of shear rate: GSH's three regimes in one curve.
 
-Each shear rate v_s is run on the one-cell DG0 model (elements.py) to its steady state
-by backward-Euler steps growing geometrically from a fraction of the fastest relaxation
+Each shear rate v_s is run on the homogeneous DG0 model (one cell per rank, elements.py)
+to its steady state by backward-Euler steps growing geometrically from a fraction of the fastest relaxation
 time to 1e8 times the slowest one (pseudo-transient continuation; the last steps are
 Newton solves of the steady equations, whose solution BE reproduces exactly). The
 rates are taken in ascending order, each starting from the previous steady state.
@@ -33,7 +33,6 @@ from mpi4py import MPI
 from .. import elements as el
 from .. import theory as th
 from ..params import Parameters
-from ..timeint import TimeStepper, scheme
 from ..validation import ParameterError, check_all, setting
 
 SUMMARY = "steady simple shear from 1e-6 to 1e6 /s: quasi-elastic, rate-independent and Bagnold (v_s^2) regimes"
@@ -74,7 +73,7 @@ def steady_sweep(opts: Options, p: Parameters, out_dir: Path | None = None, log=
     gamma_dot = [el.gamma_dot_of(rates[0])]                # set per rate
     model = el.homogeneous_model(comm, p, el.simple_shear(lambda t: gamma_dot[0]), opts.pressure,
                                  th.steady_temperature(rates[0], 0.0, rho, p), integrator="be", rho=rho)
-    stepper = TimeStepper(model, scheme("be"), progress=False)
+    stepper = el.time_stepper(model, "be")
     probe = el.CellProbe(model)
     writer = el.field_writer(model, out_dir) if out_dir is not None else None
     rows, its_max, steps = [], [], []

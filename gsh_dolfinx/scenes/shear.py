@@ -2,7 +2,7 @@
 
 A sample at isotropic prestress P_Delta (Delta0 from theory.isotropic_compression) and
 granular temperature T0 is sheared, v_x = gamma_dot y, so L = [[0, gamma_dot, 0], 0, 0]
-and v_s = gamma_dot/sqrt 2. The velocity is not solved: the one-cell DG0 model
+and v_s = gamma_dot/sqrt 2. The velocity is not solved: the homogeneous DG0 model (one cell per rank, elements.py)
 evolves u*_xy, Delta and T_g by 2c-8, 2c-7xx and 2c-4 and the stress is 2c-2/2c-2a.
 Density is constant (v_ll = 0). The run has these legs:
 
@@ -31,7 +31,6 @@ from mpi4py import MPI
 from .. import elements as el
 from .. import theory as th
 from ..params import Parameters
-from ..timeint import TimeStepper, scheme
 from ..validation import check_all, setting
 
 SUMMARY = "homogeneous simple shear: approach to the critical state, rate independence, load/unload slopes"
@@ -81,11 +80,11 @@ def shear_history(opts: Options, p: Parameters, out_dir: Path | None = None, log
     model = el.homogeneous_model(comm, p, el.simple_shear(lambda t: direction[0] * opts.rate),
                                  opts.pressure, opts.T0_fraction * steady_temperature(opts, p, rho),
                                  opts.shear0, opts.integrator, rho)
-    stepper = TimeStepper(model, scheme(opts.integrator), progress=False)
+    stepper = el.time_stepper(model, opts.integrator)
     probe = el.CellProbe(model)
     writer = el.field_writer(model, out_dir) if out_dir is not None else None
     rows: list[list[float]] = []
-    strain = dict(eps=0.0, eps_s=0.0, t=0.0, leg=LOAD)
+    strain = dict(eps=0.0, eps_s=0.0, t=0.0, leg=LOAD, written=0.0)
 
     def record(t: float, step: int) -> None:
         dt = t - strain["t"]
@@ -95,6 +94,7 @@ def shear_history(opts: Options, p: Parameters, out_dir: Path | None = None, log
         rows.append([t, strain["eps"], strain["eps_s"], strain["leg"], its] + [cell[k] for k in el.CELL_QUANTITIES])
         if writer is not None and strain["leg"] != SETTLE and step > 0 and step % opts.output_every == 0:
             writer.write(t)
+            strain["written"] = t
 
     if writer is not None:
         writer.write(0.0)
@@ -116,8 +116,8 @@ def shear_history(opts: Options, p: Parameters, out_dir: Path | None = None, log
         strain["leg"] = SETTLE
         tau = max(el.relaxation_times(v_s, rho, p).values())
         el.settle(stepper, dt, stepper.t + opts.settle_times * tau, on_step=record)
-        if writer is not None:
-            writer.write(stepper.t)
+    if writer is not None and strain["written"] != stepper.t:
+        writer.write(stepper.t)                     # the end state is always in the XDMF files
     wall = time.perf_counter() - t0
     series = {name: np.array(col) for name, col in
               zip(["t", "eps", "eps_s", "leg", "snes_its", *el.CELL_QUANTITIES], np.array(rows).T)}
@@ -141,7 +141,7 @@ def first_reversal(series: dict) -> int:
 
 def reversal_slopes(series: dict, opts: Options, p: Parameters) -> dict[str, float]:
     """d u_s/d eps just before and after the reversal (cubic fits) against (1-alpha) -/+ Lambda u_s (3b-3)."""
-    leg, eps, u = series["leg"], series["eps"], series["u_xy"]
+    eps, u = series["eps"], series["u_xy"]
     i_r = first_reversal(series)
     n = opts.fit_points
     # The first step after the jump of gamma_dot is a BE step (BDF2 restarts); its O(dt^2) error

@@ -27,7 +27,6 @@ from .. import elements as el
 from .. import theory as th
 from ..model import Fields, StressControl
 from ..params import Parameters
-from ..timeint import TimeStepper, scheme
 from ..validation import check_all, setting
 
 SUMMARY = "triaxial compression at constant lateral stress (mixed control), density evolving"
@@ -86,13 +85,7 @@ def triaxial_history(opts: Options, p: Parameters, out_dir: Path | None = None, 
     probe = el.CellProbe(model, exprs)
     writer = el.field_writer(model, out_dir) if out_dir is not None else None
     rows = []
-    stepper = TimeStepper(model, scheme(opts.integrator), progress=False)
-    # The density block's residual carries rho/dt ~ 1e8 kg/m^3/s, whose round-off (~1e-8) lies above
-    # the relative tolerance 1e-10 of the initial residual, and the backtracking line search then
-    # reports failure at the round-off floor. Full Newton steps stop there by the step tolerance
-    # (the guess, the last state, is close). Set on the SNES: PETSc's global options keep the
-    # first solver's values.
-    el.full_newton_steps(stepper.solver.snes)
+    stepper = el.time_stepper(model, opts.integrator, full_newton=True)
 
     def record(t: float, step: int) -> None:
         its = stepper.stats.snes_its_per_step[-1] if stepper.stats.snes_its_per_step else 0
@@ -107,6 +100,8 @@ def triaxial_history(opts: Options, p: Parameters, out_dir: Path | None = None, 
     n = max(1, round(opts.strain / opts.strain_step))
     t0 = time.perf_counter()
     stepper.run(n * dt, dt, on_step=record)
+    if writer is not None and stepper.stats.steps % opts.output_every != 0:
+        writer.write(stepper.t)                     # the end state is always in the XDMF files
     wall = time.perf_counter() - t0
     series = {k: np.array(c) for k, c in zip(["t", "eps_a", "snes_its", *exprs], np.array(rows).T)}
     series["q_over_P"] = (series["sigma_zz"] - series["sigma_xx"]) / series["P"]
