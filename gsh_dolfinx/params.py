@@ -6,8 +6,10 @@ tau_T ~ 1e-3 s); the rest is chosen so that the closed forms land where
 experiments on glass beads are: shear waves of 100-300 m/s at 10-100 kPa,
 critical-state elastic strain u_c ~ 1e-3, 1 - alpha_bar = 0.75.
 
-Units of the granular temperature: T_g is measured in J/kg = m^2/s^2 (the energy
-of the grains' jiggling per unit mass); every coefficient's unit follows from it.
+Units of the granular temperature: T_g is dimensionless, as the paper's time scale
+tau_T = rho b / gamma1 requires (GSH_MODEL.md); w_T = rho b T_g^2/2 is then an energy
+density through b, eta_g = eta1 T_g a viscosity through eta1, lambda T_g a rate through
+lambda. Linearising 2c-4, T_g relaxes at the rate (gamma0 + 2 gamma1 T_g)/(rho b).
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ class Parameters:
                           "below any strain of interest (1e-6 .. 1e-2); see material.py",
                           lo_open=True)
     # --- granular heat w_T (2b-5) ---
-    b0: float = _p(1.32e-3, "b_0", "s^2/m^2", 0.0, INF, "granular heat coefficient of w_T = rho b T_g^2/2",
+    b0: float = _p(1.32e-3, "b_0", "m^2/s^2", 0.0, INF, "granular heat coefficient of w_T = rho b T_g^2/2",
                    "tau_T = rho b / gamma1 = 1e-3 s at rho_ref (paper: ~1e-3 s)", lo_open=True)
     a: float = _p(0.1, "a", "-", 0.0, 10.0, "exponent of b = b0 (1 - rho/rho_cp)^a",
                   "paper: a ~ 0.1 from dense flow", lo_open=True)
@@ -69,23 +71,23 @@ class Parameters:
                           "1 - alpha_bar = 0.75, within 0.7-0.8", hi_open=True)
     alpha1_bar: float = _p(280.0, "alpha1_bar", "-", 0.0, INF, "saturated dilatancy coefficient",
                            "Delta_c/u_c = alpha1_bar/Lambda1 = 1.24, inside Coulomb yield (3b-5)")
-    T_alpha: float = _p(1e-6, "T_alpha", "m^2/s^2", 0.0, INF, "T_g at which alpha is half saturated",
-                        "velocity fluctuations of 1 mm/s", lo_open=True)
-    lam: float = _p(7.5e4, "lambda", "s/m^2", 0.0, INF, "shear relaxation: rate lambda T_g",
+    T_alpha: float = _p(1e-6, "T_alpha", "-", 0.0, INF, "T_g at which alpha is half saturated",
+                        "reached in steady shear at v_s ~ 1e-4 /s (2c-6)", lo_open=True)
+    lam: float = _p(7.5e4, "lambda", "1/s", 0.0, INF, "shear relaxation: rate lambda T_g",
                     "Lambda = lambda sqrt(eta1/gamma1) = 750, so u_c = (1-alpha_bar)/Lambda = 1e-3",
                     lo_open=True)
-    lam1: float = _p(2.25e4, "lambda_1", "s/m^2", 0.0, INF, "compressional relaxation: rate lambda1 T_g",
+    lam1: float = _p(2.25e4, "lambda_1", "1/s", 0.0, INF, "compressional relaxation: rate lambda1 T_g",
                      "paper: Lambda ~ 3.3 Lambda1", lo_open=True)
-    eta1: float = _p(0.15, "eta_1", "Pa s^3/m^2", 0.0, INF, "viscosity eta_g = eta1 T_g",
+    eta1: float = _p(0.15, "eta_1", "Pa s", 0.0, INF, "viscosity eta_g = eta1 T_g",
                      "Bagnold viscosity rho d^2 v_s of 1 mm beads: eta1 sqrt(eta1/gamma1) = 1.5e-3 Pa s^2")
-    zeta1: float = _p(0.15, "zeta_1", "Pa s^3/m^2", 0.0, INF, "bulk viscosity zeta_g = zeta1 T_g",
+    zeta1: float = _p(0.15, "zeta_1", "Pa s", 0.0, INF, "bulk viscosity zeta_g = zeta1 T_g",
                       "taken equal to eta1 (no data)")
-    kappa1: float = _p(1.5e-3, "kappa_1", "kg s^3/m^5", 0.0, INF, "T_g diffusion kappa = kappa1 T_g",
+    kappa1: float = _p(1.5e-3, "kappa_1", "Pa m^2/s", 0.0, INF, "T_g diffusion kappa = kappa1 T_g",
                        "diffusion length sqrt(kappa1/gamma1) = 1 mm, a grain diameter")
-    gamma0: float = _p(1.5e-3, "gamma_0", "Pa s^3/m^4", 0.0, INF, "linear T_g relaxation gamma0 T_g",
-                       "quasi-elastic below T_g = gamma0/gamma1 = 1e-6 m^2/s^2 (v_s ~ 1e-4 /s)")
-    gamma1: float = _p(1500.0, "gamma_1", "Pa s^5/m^6", 0.0, INF, "quadratic T_g relaxation gamma1 T_g^2",
-                       "tau_T = rho b / gamma1 = 1e-3 s; sqrt(eta1/gamma1) = 0.01 m^2/s", lo_open=True)
+    gamma0: float = _p(1.5e-3, "gamma_0", "Pa/s", 0.0, INF, "linear T_g relaxation gamma0 T_g",
+                       "quasi-elastic below T_g = gamma0/gamma1 = 1e-6 (v_s ~ 1e-4 /s)")
+    gamma1: float = _p(1500.0, "gamma_1", "Pa/s", 0.0, INF, "quadratic T_g relaxation gamma1 T_g^2",
+                       "tau_T = rho b / gamma1 = 1e-3 s; sqrt(eta1/gamma1) = 0.01 s", lo_open=True)
     # --- density exponents: coefficient(rho) = value(rho_ref) ((rho_cp-rho)/(rho_cp-rho_ref))^n ---
     n_alpha: float = _p(1.0, "n_alpha", "-", -5.0, 5.0, "density exponent of alpha_bar", "paper: ~ (rho_cp - rho)")
     n_alpha1: float = _p(1.0, "n_alpha1", "-", -5.0, 5.0, "density exponent of alpha1_bar", "paper: ~ (rho_cp - rho)")
@@ -138,7 +140,7 @@ class Parameters:
 
     def to_toml(self) -> str:
         """TOML text of the values, one commented line per parameter."""
-        lines = ["# GSH material parameters, SI units (T_g in m^2/s^2)", "[material]"]
+        lines = ["# GSH material parameters, SI units (T_g dimensionless)", "[material]"]
         for f in dataclasses.fields(self):
             body = tomli_w.dumps({f.name: getattr(self, f.name)}).strip()
             lines.append(f"{body:<28} # {f.metadata['symbol']} [{f.metadata['unit']}]: "

@@ -34,7 +34,7 @@ quiet_jit()
 p = Parameters()
 tau = theory.tau_T(p.rho_ref, p)
 dt = 1e3 * tau
-say(f"tau_T = {tau:.3e} s; every run below takes steps of dt = {dt:.3g} s = 1e3 tau_T, from T_g = 1 m^2/s^2")
+say(f"tau_T = {tau:.3e} s; every run below takes steps of dt = {dt:.3g} s = 1e3 tau_T, from T_g = 1")
 say(f"{'integrator':>10} {'T_g bound':>9} {'T_g':>18} {'min T_g':>9} {'min u*/u0':>10} {'u* sign changes':>15}")
 for integrator in ("be", "bdf2", "cn"):
     for bound in (True, False):

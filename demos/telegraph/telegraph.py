@@ -49,7 +49,7 @@ say(f"glass beads, rho = {rho:.0f} kg/m^3, prestress {opts.pressure / 1e3:.0f} k
 # What the theory expects: lambda T_a against c q decides between waves and diffusion.
 for T_a in opts.list("temperatures"):
     c = theory.telegraph_speed(Delta0, T_a, rho, p)
-    say(f"  T_a = {T_a:7.1e} m^2/s^2: c = {c:6.1f} m/s, damping lambda T_a/2 = "
+    say(f"  T_a = {T_a:7.1e}: c = {c:6.1f} m/s, damping lambda T_a/2 = "
         f"{theory.lam(rho, p) * T_a / 2:9.3g} 1/s, c q for q = pi/L: {c * math.pi / opts.length:7.1f} 1/s")
 
 # Run GSH and measure: the scene prints the comparison table as it goes.
