@@ -108,3 +108,25 @@ def test_travelling_pulse(tmp_path):
     assert r["speed_rel_error"] < 1e-2
     assert r["decay_rel_error"] < 5e-2
     assert (tmp_path / "v.xdmf").exists()
+
+
+def test_self_heating_wave(tmp_path):
+    """With T_g solved, the mode's energy obeys dE/dt = -D and its damping grows with amplitude.
+
+    dE/dt = -D holds exactly for the semi-discrete Galerkin system; what remains is
+    Crank-Nicolson's O(dt^2) error, relative to the energy lost: 4.7e-3 at 200 steps per
+    period and 2.9e-4 at 800 for the worst amplitude (1e-4, which loses the least), so
+    about 1.2e-3 at the 400 used here. 2e-3 leaves margin; leaving out the relaxation
+    term -lambda T_g pi:u*, which carries nearly all of D, would miss by 100 %.
+    """
+    opts = tg.Options(cells=16, steps_per_period=400.0)
+    rows = tg.self_heating(opts, P, tmp_path, log=lambda *a: None)["self_heating"]
+    for r in rows:
+        assert r["energy_balance_rel_error"] < 2e-3
+    weak = rows[0]
+    # the weakest wave barely heats: its energy decays at lambda T_a (T_g = T_a), to 1e-3
+    assert weak["energy_decay_rate"] == pytest.approx(weak["linear_rate"], rel=1e-3)
+    rates = [r["energy_decay_rate"] for r in rows]
+    assert all(b > 1.5 * a for a, b in zip(rates[1:], rates[2:]))    # heating: damping grows
+    assert rates[-1] > 50 * weak["linear_rate"]
+    assert (tmp_path / "self_heating.png").exists()

@@ -28,6 +28,7 @@ from mpi4py import MPI
 
 import geometry
 from .. import theory as th
+from ..material import elastic_energy
 from ..model import Fields, GSHModel, ModelSpec, VelocityBC
 from ..output import FieldWriter, integral, write_table
 from ..params import Parameters
@@ -51,15 +52,17 @@ class Options:
                                       10.0, 1e6)
     pressure: float = setting(5e4, "isotropic elastic prestress P_Delta [Pa]", 0.0, 1e8, lo_open=True)
     temperatures: str = setting("1e-6,1e-3,1e-2,2e-2,0.2",
-                                "comma-separated ambient T_a [m^2/s^2]: underdamped to diffusive")
+                                "comma-separated ambient T_a [-]: underdamped to diffusive")
     modes: str = setting("1,2,3", "comma-separated mode numbers m (q = m pi / L)")
     amplitude: float = setting(1e-9, "initial shear strain amplitude per mode", 0.0, 1e-6, lo_open=True)
     periods: float = setting(2.0, "run length in periods (or e-folding times x 2 pi) of the slowest root",
                              0.5, 100.0)
     pulse: bool = setting(True, "also run a travelling pulse and measure its speed and decay length",
                           choices=(True, False))
-    pulse_T_a: float = setting(3e-3, "ambient T_a of the pulse run [m^2/s^2]", 0.0, 1.0)
+    pulse_T_a: float = setting(3e-3, "ambient T_a of the pulse run", 0.0, 1.0)
     output_every: int = setting(25, "write XDMF fields of the pulse run every N steps", 1, 10**9)
+    self_heating: bool = setting(True, "also solve the T_g balance: a strong wave heats the medium and "
+                                 "its damping grows", choices=(True, False))
     study: bool = setting(False, "full work-precision study: be, cn, bdf2 x P1, P2, P3", choices=(True, False))
     study_levels: int = setting(5, "time refinements of the study beyond the first three (dt halved each)",
                                 0, 10)
@@ -195,7 +198,7 @@ def measure_modes(opts: Options, p: Parameters, log=print, comm: MPI.Comm = MPI.
         if out_dir is not None:
             write_table(out_dir / f"amplitudes_T_a={T_a:g}.csv", ["t"] + [f"a(q={q:.6g})" for q in qs],
                         zip(dt * np.arange(n_steps + 1), *samples), comm)
-        log(f"  T_a = {T_a:8.2e} m^2/s^2: {stepper.stats.steps:6d} steps of {dt:.2e} s in {wall:5.2f} s")
+        log(f"  T_a = {T_a:8.2e}: {stepper.stats.steps:6d} steps of {dt:.2e} s in {wall:5.2f} s")
     return results
 
 
@@ -330,9 +333,9 @@ def plot_dispersion(modes: list[dict], opts: Options, p: Parameters, path) -> No
         pts = [r for r in modes if r["q"] == q]
         ax_re.plot([r["T_a"] for r in pts], [abs(r["omega_measured"][0]) for r in pts], "o", color=color, mfc="none")
         ax_im.plot([r["T_a"] for r in pts], [-r["omega_measured"][1] for r in pts], "o", color=color, mfc="none")
-    ax_re.set(xscale="log", xlabel="ambient granular temperature T_a [m^2/s^2]", ylabel="Re omega [1/s]",
+    ax_re.set(xscale="log", xlabel="ambient granular temperature T_a [-]", ylabel="Re omega [1/s]",
               title="frequency: lines theory, circles GSH run")
-    ax_im.set(xscale="log", yscale="log", xlabel="ambient granular temperature T_a [m^2/s^2]",
+    ax_im.set(xscale="log", yscale="log", xlabel="ambient granular temperature T_a [-]",
               ylabel="-Im omega [1/s]", title="damping (dashed: second overdamped root)")
     ax_re.legend()
     fig.savefig(path, dpi=120)
@@ -362,7 +365,7 @@ def plot_work_precision(rows: list[dict], path) -> None:
 
 def table(modes: list[dict]) -> str:
     """The printed comparison of measured and theoretical omega."""
-    lines = [f"{'T_a [m^2/s^2]':>13} {'q [1/m]':>8} {'regime':>12} {'omega theory [1/s]':>26} "
+    lines = [f"{'T_a [-]':>13} {'q [1/m]':>8} {'regime':>12} {'omega theory [1/s]':>26} "
              f"{'omega measured [1/s]':>26} {'rel. error':>10}"]
     for r in modes:
         wt, wm = complex(*r["omega_theory"]), complex(*r["omega_measured"])
@@ -382,6 +385,8 @@ def run(opts: Options, p: Parameters, out_dir, log=print) -> dict:
     result = dict(modes=modes, max_rel_error=max_err)
     if opts.pulse:
         result["pulse"] = travelling_pulse(opts, p, out_dir, log)
+    if opts.self_heating:
+        result.update(self_heating(opts, p, out_dir, log))
     steps = tuple(25.0 * 2**i for i in range(opts.study_levels + 3))
     if opts.study:
         rows = work_precision(opts, p, ("be", "cn", "bdf2"), (1, 2, 3), (4, 8, 16, 32), steps, log)
@@ -394,3 +399,83 @@ def run(opts: Options, p: Parameters, out_dir, log=print) -> dict:
             f"dt = {best['dt']:.2e} s, {best['wall_time_s']:.3f} s" if best else "none of the runs"))
     result["work_precision"] = rows
     return result
+
+
+# ----- a wave that heats the medium by its own shear rate -----
+
+def self_heating(opts: Options, p: Parameters, out_dir, log=print, comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
+    """Standing mode q = pi/L with the T_g balance solved: damping grows with the wave's amplitude.
+
+    With T_g solved (heated by eta1 v_s^2, 2c-4) the mode's energy E = int rho v^2/2 + w - w0 obeys
+    dE/dt = -D, D = int eta_g v*:v* - lambda T_g pi:u*, exactly in the semi-discrete Galerkin system
+    (the (1 - alpha) couplings cancel point by point); Crank-Nicolson keeps it to O(dt^2).
+    """
+    rho, T_a = p.rho_ref, p.T_alpha
+    Delta0 = th.isotropic_compression(opts.pressure, rho, p)
+    mesh, _, facets = geometry.interval(comm, opts.length, opts.cells)
+    q = np.pi / opts.length
+    spec = ModelSpec(mesh=mesh, facet_tags=facets, fields=Fields(velocity=("y",), shear=("xy",), temperature=True),
+                     terms=TERMS | {"viscosity"}, params=p, rho0=rho, Delta0=Delta0, T_a=T_a,
+                     degree=opts.degree, shear0=lambda x: np.cos(q * x[0]),
+                     velocity_bcs=[VelocityBC("y", geometry.BOUNDARY["left"]),
+                                   VelocityBC("y", geometry.BOUNDARY["right"])])
+    cn = scheme("cn")
+    model = GSHModel(spec, cn.uses_old_flux, cn.uses_history)
+    stepper = TimeStepper(model, cn, progress=False)
+    st = model.state(model.w)
+    u0 = -model.Delta_held / 3 * ufl.Identity(3)          # a Constant: UFL folds no 0/0 from it
+    energy = integral(rho * st.v[1] ** 2 / 2 + elastic_energy(st.u, rho, p) - elastic_energy(u0, rho, p), mesh)
+    vstar = ufl.dev(ufl.sym(st.L))
+    dissipation = integral(p.eta1 * st.T * ufl.inner(vstar, vstar)
+                           - th.lam(rho, p) * st.T * ufl.inner(model.elastic_stress(st), st.ustar), mesh)
+    T_max = integral(st.T, mesh)
+    c = th.telegraph_speed(Delta0, T_a, rho, p)
+    omega = c * q
+    dt = 2 * np.pi / (omega * opts.steps_per_period)
+    n_steps = int(3 * opts.steps_per_period)              # three periods
+    rows, curves = [], []
+    strain_block = model.block("strain")
+    for amplitude in (1e-6, 1e-4, 3e-4, 1e-3):         # u_s/Delta0 up to 1.1, inside yield (1.83)
+        model.initial_state()
+        s0 = model.w.sub(strain_block)
+        s0.interpolate(lambda x: amplitude * np.cos(q * x[0]))
+        model.w.x.scatter_forward()
+        model.w1.x.array[:] = model.w.x.array
+        stepper.reset()
+        E, D, Tm = [energy()], [dissipation()], [T_max() / opts.length]
+
+        def observe(t: float, step: int, E=E, D=D, Tm=Tm) -> None:
+            E.append(energy())
+            D.append(dissipation())
+            Tm.append(T_max() / opts.length)
+        stepper.run(n_steps * dt, dt, on_step=observe)
+        E, D = np.array(E), np.array(D)
+        lost = E[0] - E[-1]
+        balance = abs(lost - np.trapz(D, dx=dt)) / lost
+        rate = np.log(E[0] / E[-1]) / (n_steps * dt)       # mean decay rate of the mode's energy
+        rows.append(dict(amplitude=amplitude, energy_decay_rate=rate, linear_rate=th.lam(rho, p) * T_a,
+                         mean_T_g=float(np.mean(Tm)), energy_balance_rel_error=balance,
+                         snes_its=stepper.stats.snes_its, steps=stepper.stats.steps))
+        curves.append((amplitude, dt * np.arange(len(E)), E / E[0]))
+        log(f"  self-heating, strain amplitude {amplitude:.0e}: energy decays at {rate:9.3g} 1/s "
+            f"(linear, T_g = T_a: {th.lam(rho, p) * T_a:.3g} 1/s), mean T_g {np.mean(Tm):.2e}, "
+            f"energy balance to {balance:.1e}")
+    _plot_self_heating(curves, rows, out_dir / "self_heating.png")
+    return dict(self_heating=rows)
+
+
+def _plot_self_heating(curves, rows, path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    for amplitude, t, e in curves:
+        a.semilogy(t * 1e3, e, label=f"strain amplitude {amplitude:.0e}")
+    a.set(xlabel="t [ms]", ylabel="E(t)/E(0)", title="mode energy with T_g solved")
+    a.legend(fontsize=8)
+    b.loglog([r["amplitude"] for r in rows], [r["energy_decay_rate"] for r in rows], "o-", label="GSH run")
+    b.axhline(rows[0]["linear_rate"], color="k", ls="--", label="lambda T_a (T_g held at T_a)")
+    b.set(xlabel="strain amplitude", ylabel="energy decay rate [1/s]", title="self-heating: damping grows")
+    b.legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
