@@ -57,9 +57,15 @@ class SolveStats:
 
 
 def block_dofs(W: fem.FunctionSpace, block: int) -> np.ndarray:
-    """Owned local indices (into the mixed Function's array) of one block of a mixed space."""
-    _, dofs = W.sub(block).collapse()
-    dofs = np.asarray(dofs, dtype=np.int32)
+    """Owned local indices (into the mixed Function's array) of one scalar block of a mixed space.
+
+    Read from the sub-space's dofmap rather than by collapsing it: dolfinx 0.5 crashes
+    collapsing a sub-space on a rank that holds no cells.
+    """
+    sub = W.sub(block)
+    if sub.dofmap.bs != 1 or sub.element.value_shape:
+        raise ValueError("block_dofs takes a scalar block")
+    dofs = np.unique(np.asarray(sub.dofmap.list.array, dtype=np.int32))
     n_owned = W.dofmap.index_map.size_local * W.dofmap.index_map_bs
     return dofs[dofs < n_owned]
 
