@@ -387,6 +387,9 @@ class StagedStaticSolver(StaticSolver):
         if problem.tractions or problem.wall_friction or problem.settlement:
             raise ParameterError("staged construction supports gravity and fixed boundaries only "
                                  "(allowed: no tractions, wall_friction or settlement)")
+        if problem.axisymmetric:
+            raise ParameterError("axisymmetric = True is not allowed for staged construction (allowed: plane "
+                                 "strain; the stored hoop strain U_r/r is undefined at r = 0)")
         mesh = problem.mesh
         self.active = fem.Function(fem.FunctionSpace(mesh, ("DG", 0)))
         self.placed = fem.Function(fem.TensorFunctionSpace(mesh, ("DG", 2), shape=(3, 3)))

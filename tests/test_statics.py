@@ -231,6 +231,8 @@ def test_options_rejected():
     """Bad options raise ParameterError naming the option."""
     with pytest.raises(ParameterError, match="shapes"):
         pile.Options(shapes="wedge,dome")
+    with pytest.raises(ParameterError, match="history"):
+        pile.Options(history="rain")                      # the default shapes include the cone
     with pytest.raises(ParameterError, match="fit_top"):
         silo.Options(height=3.0, fit_top=1.5, fit_bottom=1.0)
     with pytest.raises(ParameterError, match="size_min"):

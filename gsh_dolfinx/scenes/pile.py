@@ -7,7 +7,8 @@ U_x = 0 on the symmetry axis, U = 0 on the base (rigid and rough: no slip), the 
 is free. Reported: the base-pressure profile sigma_zz(r, 0), whether it dips under the
 apex (dip = 1 - p(0)/max p), global equilibrium (base force = weight), and the largest
 Coulomb yield ratio (above 1 the elastic state has left the Coulomb cone of 2b-3).
-Optionally a sweep over slope angles finds where the elastic solution stops existing.
+Optionally a sweep over slope angles finds where the elastic solution stops existing,
+and the wedge can be built in stages (history), each part stress-free when placed.
 """
 
 from __future__ import annotations
@@ -45,7 +46,8 @@ class Options:
     samples: int = setting(101, "points of the base-pressure profile", 5, 10000)
     sweep: str = setting("", "comma-separated slope angles [deg] for an existence sweep (empty: none)")
     history: str = setting("at_once", "how the pile is built: at_once (gravity on a stress-free pile), "
-                                      "point_source (self-similar piles grown from the apex), rain (horizontal layers)",
+                                      "point_source (nested piles), rain (horizontal layers); staged builds are wedge "
+                                      "only and do not converge yet (docs/scenes/statics.md)",
                            choices=("at_once", "point_source", "rain"))
     stages: int = setting(10, "construction stages (point_source, rain)", 2, 1000)
     sag: float = setting(0.0, "base sags by U_y = -sag H Delta_H (1 - r^2/R^2), Delta_H the compression at "
@@ -57,6 +59,9 @@ class Options:
         if not shapes or any(s not in SHAPES for s in shapes):
             raise ParameterError(f"'shapes' = {self.shapes!r} is not allowed (allowed: comma-separated "
                                  f"from {', '.join(SHAPES)})")
+        if self.history != "at_once" and "cone" in shapes:
+            raise ParameterError(f"'history' = {self.history!r} is not allowed with the cone (allowed: "
+                                 f"shapes=wedge for staged construction)")
         try:
             angles = self.sweep_angles()
         except ValueError:
