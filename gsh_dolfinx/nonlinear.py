@@ -63,7 +63,7 @@ def block_dofs(W: fem.FunctionSpace, block: int) -> np.ndarray:
     collapsing a sub-space on a rank that holds no cells.
     """
     sub = W.sub(block)
-    if sub.dofmap.bs != 1 or sub.element.value_shape:
+    if sub.dofmap.bs != 1 or len(sub.element.value_shape) != 0:
         raise ValueError("block_dofs takes a scalar block")
     dofs = np.unique(np.asarray(sub.dofmap.list.array, dtype=np.int32))
     n_owned = W.dofmap.index_map.size_local * W.dofmap.index_map_bs
