@@ -10,9 +10,9 @@ from petsc4py import PETSc
 
 from .compat import quiet_jit
 from .params import Parameters, markdown_table
-from .runner import configure, run_scene
+from .runner import configure, rank0_print, run_scene
 from .scenes import SCENES, fields_and_terms_table
-from .timeint import Interrupted, StepFailure
+from .timeint import Interrupted, StepFailure, TimeStepper
 from .validation import ParameterError
 
 
@@ -42,6 +42,7 @@ def parser() -> argparse.ArgumentParser:
                    help="a scene option or material parameter (repeatable)")
     r.add_argument("--params", metavar="FILE", help="material parameters from a TOML file")
     r.add_argument("--out", metavar="DIR", help="output directory (default results/SCENE)")
+    r.add_argument("--quiet", action="store_true", help="no progress lines and scene notes, only errors")
     r.add_argument("--checkpoint-every", type=int, default=0, metavar="N",
                    help="write OUT/checkpoint.h5 every N time steps (always on SIGINT/SIGTERM)")
     return ap
@@ -88,8 +89,12 @@ def main(argv: list[str] | None = None) -> int:
         _error(f"gsh: error: {err}")
         return 2
     quiet_jit()
+    log = rank0_print
+    if args.quiet:
+        TimeStepper.show_progress = False
+        log = _silent
     try:
-        run_scene(args.scene, settings, args.out, args.params, checkpoint_every=args.checkpoint_every)
+        run_scene(args.scene, settings, args.out, args.params, log=log, checkpoint_every=args.checkpoint_every)
     except ParameterError as err:            # input only a running scene can check (e.g. its steps)
         _error(f"gsh: error: {err}")
         return 2
@@ -100,6 +105,10 @@ def main(argv: list[str] | None = None) -> int:
         _error(f"gsh: {err}")
         return 130
     return 0
+
+
+def _silent(*args, **kwargs) -> None:
+    """The log of a --quiet run."""
 
 
 def _error(message: str) -> None:

@@ -161,8 +161,10 @@ def run_context(checkpoint: Path | None = None, every: int = 0) -> Iterator[RunC
 class TimeStepper:
     """Advances a GSHModel in time with one scheme, fixed or adaptive steps."""
 
+    show_progress = True     # a progress line every 2 s of stepping (time, step, dt, SNES its); gsh --quiet
+
     def __init__(self, model: GSHModel, integrator: Scheme, solver_options: dict | None = None,
-                 max_reductions: int = 8, progress: bool = True, print_fn: Callable | None = None):
+                 max_reductions: int = 8, progress: bool | None = None, print_fn: Callable | None = None):
         if max_reductions < 0:
             raise ParameterError(f"max_reductions = {max_reductions} is out of range (allowed: >= 0)")
         self.model, self.scheme = model, integrator
@@ -170,7 +172,7 @@ class TimeStepper:
                                       model.is_linear, solver_options)
         bound_temperature(self.solver, model)   # T_g >= 0 where solved; opt out: snes_type newtonls
         self.max_reductions = max_reductions
-        self.progress = progress
+        self.progress = TimeStepper.show_progress if progress is None else progress
         self.print = print_fn or self._print_on_rank0
         self.comm = model.mesh.comm
         self.t = 0.0

@@ -166,7 +166,7 @@ def run(opts: Options, p: Parameters, out_dir: Path, log=print) -> dict:
     model.initial_state()
     rho = density(p, opts)
     free = None if opts.bound_T else {"snes_type": "newtonls"}      # newtonls: no bound, also by default
-    stepper = TimeStepper(model, scheme(opts.integrator), solver_options=free, progress=False, print_fn=log)
+    stepper = TimeStepper(model, scheme(opts.integrator), solver_options=free, print_fn=log)
     bounded = opts.bound_T and bound_temperature(stepper.solver, model)
     monitor = StateMonitor(model, on_yield=opts.on_yield, on_contact_loss=opts.on_contact_loss,
                            hessian=True, log=log)

@@ -157,7 +157,7 @@ def measure_modes(opts: Options, p: Parameters, log=print, comm: MPI.Comm = MPI.
     eps = opts.amplitude
     model = build_model(mesh, facets, opts, p, Delta0, opts.integrator,
                         lambda x: eps * np.sum([np.cos(q * x[0]) for q in qs], axis=0))
-    stepper = TimeStepper(model, scheme(opts.integrator), progress=False)
+    stepper = TimeStepper(model, scheme(opts.integrator))
     x = ufl.SpatialCoordinate(mesh)
     s_xy = ufl.split(model.w)[model.block("strain")]
     amplitude = [integral(s_xy * ufl.cos(q * x[0]), mesh) for q in qs]
@@ -231,7 +231,7 @@ def travelling_pulse(opts: Options, p: Parameters, out_dir, log=print, comm: MPI
     model.w.x.scatter_forward()
     model.w1.x.array[:] = model.w.x.array
     model.w2.x.array[:] = model.w.x.array
-    stepper = TimeStepper(model, scheme("cn"), progress=False)
+    stepper = TimeStepper(model, scheme("cn"))
     s_xy = ufl.split(model.w)[model.block("strain")]
     v_y = ufl.split(model.w)[model.block("v")]
     writer = FieldWriter(mesh, out_dir, {
@@ -421,7 +421,7 @@ def self_heating(opts: Options, p: Parameters, out_dir, log=print, comm: MPI.Com
                                    VelocityBC("y", geometry.BOUNDARY["right"])])
     cn = scheme("cn")
     model = GSHModel(spec, cn.uses_old_flux, cn.uses_history)
-    stepper = TimeStepper(model, cn, progress=False)
+    stepper = TimeStepper(model, cn)
     st = model.state(model.w)
     u0 = -model.Delta_held / 3 * ufl.Identity(3)          # a Constant: UFL folds no 0/0 from it
     energy = integral(rho * st.v[1] ** 2 / 2 + elastic_energy(st.u, rho, p) - elastic_energy(u0, rho, p), mesh)

@@ -207,8 +207,7 @@ def transient_speeds(theta_deg: float, opts: Options, p: Parameters, comm: MPI.C
     # to round-off, ~1e-16 sigma0 per entry: a relative tolerance on the small wave residual cannot be
     # met below that floor. An absolute tolerance of 1e-12 sigma_a lies above it and far below the
     # wave's residual (~ eps c rho q h / dt ~ 1e-2 at eps = 1e-8): one Newton step per time step.
-    stepper = TimeStepper(model, scheme("cn"), solver_options={"snes_atol": 1e-12 * opts.axial_stress},
-                          progress=False)
+    stepper = TimeStepper(model, scheme("cn"), solver_options={"snes_atol": 1e-12 * opts.axial_stress})
     t0 = time.perf_counter()
     stepper.run(n_steps * dt, dt, on_step=record)      # ends within round-off of n_steps dt
     wall = time.perf_counter() - t0
