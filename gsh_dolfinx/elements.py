@@ -151,14 +151,9 @@ def settle(stepper: TimeStepper, dt: float, t_end: float, growth: float = 1.3,
     return steps
 
 
-def time_stepper(model: GSHModel, integrator: str, full_newton: bool = False) -> TimeStepper:
-    """A quiet TimeStepper for a homogeneous model, optionally with full Newton steps (no line search).
-
-    `full_newton`: for models with a density block, whose round-off (rho/dt ~ 1e8) lies above
-    Newton's relative tolerance, where a backtracking line search reports a false failure.
-    """
-    options = {"snes_linesearch_type": "basic"} if full_newton else None
-    return TimeStepper(model, scheme(integrator), solver_options=options, progress=False)
+def time_stepper(model: GSHModel, integrator: str) -> TimeStepper:
+    """A TimeStepper for a homogeneous model."""
+    return TimeStepper(model, scheme(integrator))
 
 
 def relative_errors(measured: dict[str, float], expected: th.CriticalState) -> dict[str, float]:

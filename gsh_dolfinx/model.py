@@ -344,8 +344,8 @@ class GSHModel:
             form += sum(c * q for c, q in zip(comps, tests["strain"])) * dx
         if f.temperature:
             form += st.rho * mat.granular_heat_coefficient(st.rho, self.p) * r["T"] * tests["T"] * dx
-        if f.density:
-            form += r["rho"] * tests["rho"] * dx
+        if f.density:      # scaled by 1/rho0, like the other equations of order one
+            form += r["rho"] / self.spec.rho0 * tests["rho"] * dx
         return form
 
     def _flux(self, st: State, tests: dict, old: bool, weight):
@@ -389,7 +389,7 @@ class GSHModel:
             if self.has("heat_diffusion"):
                 form -= tr.conductivity(st.T, st.rho, p) * ufl.inner(ufl.grad(st.T), ufl.grad(theta)) * dx
         if f.density:       # d_t rho = -rho v_ll (2c-1, convection left out)
-            form -= st.rho * ufl.tr(st.L) * tests["rho"] * dx
+            form -= st.rho / self.spec.rho0 * ufl.tr(st.L) * tests["rho"] * dx
         return weight * form
 
     def _stress_control(self, st: State, tests: dict):

@@ -127,7 +127,7 @@ def test_hypoplastic_stress_strain_curve_is_rate_independent():
     crit = th.critical_state(v, p.rho_ref, p)
     assert p.eta1 * crit.T_g * v / crit.sigma_s < 1e-6          # viscous eta_g v_s
     assert th.seismic_pressure(crit.T_g, p.rho_ref, p) / crit.P < 1e-6   # P_T
-    # With the default T_alpha = gamma0/gamma1 = 1e-6 m^2/s^2, rates 1e-3 and 1e-2 /s lie at the
+    # With the default T_alpha = gamma0/gamma1 = 1e-6, rates 1e-3 and 1e-2 /s lie at the
     # quasi-elastic crossover and the curves differ: the comparison above can fail.
     q = Parameters()
     slow = [shear_of(shear.Options(rate=r, T0_fraction=1.0, strain=0.005, unload_strain=0.0,
@@ -306,7 +306,7 @@ def proportional_path(p: Parameters, L: np.ndarray, pressure: float, shear0: tup
                                  fields=GOLDSCHEIDER_FIELDS, terms=GOLDSCHEIDER_TERMS)
     sigma = model.total_stress(model.state(model.w))
     probe = el.CellProbe(model, {f"s{i}": sigma[i, i] for i in range(3)} | {"rho": model.state(model.w).rho})
-    stepper = el.time_stepper(model, "bdf2", full_newton=True)    # density block: see elements.time_stepper
+    stepper = el.time_stepper(model, "bdf2")
     rows = []
     stepper.run(t_end, dt, on_step=lambda t, step: rows.append(probe()))
     return {k: np.array([r[k] for r in rows]) for k in rows[0]}

@@ -170,7 +170,7 @@ def plot(sweep: dict, theory: dict, slopes: dict, bounds: dict, path: Path) -> N
     ax_k.legend(fontsize=8)
     ax_t.plot(v, theory["T_g"], "k", lw=1, label="steady T_g (2c-6)")
     ax_t.plot(v, sweep["solver"]["T_g"], "o", color="C4", mfc="none", ms=4, label="GSH run")
-    ax_t.set(yscale="log", ylabel="T_g [m^2/s^2]", title="T_g ~ v_s^2 (quasi-elastic), ~ v_s (above)")
+    ax_t.set(yscale="log", ylabel="T_g", title="T_g ~ v_s^2 (quasi-elastic), ~ v_s (above)")
     ax_t.legend(fontsize=8)
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -85,7 +85,7 @@ def triaxial_history(opts: Options, p: Parameters, out_dir: Path | None = None, 
     probe = el.CellProbe(model, exprs)
     writer = el.field_writer(model, out_dir) if out_dir is not None else None
     rows = []
-    stepper = el.time_stepper(model, opts.integrator, full_newton=True)
+    stepper = el.time_stepper(model, opts.integrator)
 
     def record(t: float, step: int) -> None:
         its = stepper.stats.snes_its_per_step[-1] if stepper.stats.snes_its_per_step else 0
