@@ -7,7 +7,6 @@ closed-form solutions of the same equilibrium.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
