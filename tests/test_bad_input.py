@@ -7,7 +7,6 @@ import and validate) and their results shared by the tests below.
 
 from __future__ import annotations
 
-import inspect
 import os
 import subprocess
 import sys
@@ -15,7 +14,6 @@ from pathlib import Path
 
 import pytest
 
-from gsh_dolfinx import runner
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,8 +40,6 @@ CASES = {
     "density above close packing": (["stability", "--set", "density=1700"],
                                     ["'density'", "rho_cp = 1600", "rho_bar"]),
 }
-# needs runner.configure to call the scene's check(params, opts) (see docs/stability.md)
-DENSITY_WIRED = "check(" in inspect.getsource(runner.configure)
 
 
 def _mesh_files(tmp: Path) -> dict[str, str]:
@@ -89,8 +85,6 @@ def results(tmp_path_factory):
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_bad_input_gives_one_line_exit_2_and_writes_nothing(results, name):
-    if name == "density above close packing" and not DENSITY_WIRED:
-        pytest.skip("runner.configure does not call scene.check yet")
     code, stderr, stdout, new_dir, existing, before = results[name]
     lines = stderr.strip().splitlines()
     assert code == 2, (code, stderr)
