@@ -41,7 +41,7 @@ quiet_jit()
 FIELDS_2D = Fields(velocity=("x", "y"), shear=("xy", "xx-yy", "2zz-xx-yy"))
 TERMS_2D = frozenset({"softening", "shear_relaxation"})
 PRESSURE = 5e4          # isotropic prestress [Pa], as in the telegraph scene
-T_AMBIENT = 1e-3        # ambient T_g [m^2/s^2]: underdamped waves
+T_AMBIENT = 1e-3        # ambient T_g (dimensionless): underdamped waves
 WIDTH, HEIGHT = 2.0, 1.0
 # DOFs per triangle of P2^2 x DG1^3 on a gmsh mesh (about 2 P2 nodes per cell): 4 + 9
 DOFS_PER_CELL = {1: 2 * 0.5 + 3, 2: 2 * 2.0 + 9, 3: 2 * 4.5 + 18}
@@ -61,8 +61,8 @@ def rank0(*args) -> None:
 def mesh_size_for(dofs: float, degree: int = 2) -> float:
     """gmsh element size giving about `dofs` unknowns on the WIDTH x HEIGHT rectangle."""
     cells = dofs / DOFS_PER_CELL[degree]
-    # gmsh's frontal triangles of size h cover about 0.5 h^2 each (1.15 measured below 0.5)
-    return float(np.sqrt(1.15 * WIDTH * HEIGHT / (2 * cells)) * np.sqrt(2))
+    # calibrated on gmsh 4.8 frontal meshes of this rectangle (P2/DG1: 2.04x the naive count)
+    return float(np.sqrt(1.15 * WIDTH * HEIGHT / cells) * 1.43)
 
 
 def material() -> tuple[Parameters, float, float]:
@@ -217,15 +217,29 @@ def run_json_subprocess(args: list[str], ranks: int = 1, env: dict | None = None
 
 
 # Schur complement on the velocity: the strain block is cell-local (DG), so ILU(0) of it is its
-# exact LU; the Schur complement S = A_vv - A_vs A_ss^-1 A_sv (approximated with diag(A_ss)
-# for its preconditioner, selfp) is a mass-plus-dt^2-stiffness matrix on P_k, for AMG.
+# exact LU; the Schur complement S = A_vv - A_vs A_ss^-1 A_sv, approximated by
+# A_vv - A_vs diag(A_ss)^-1 A_sv (selfp), is a mass-plus-dt^2-stiffness matrix on P_k: at a fixed
+# Courant number it is mass dominated and GMRES with ILU(0) solves it in a few iterations
+# (measured faster than hypre or GAMG V-cycles here, whose setup and cycles cost more).
 FIELDSPLIT = {"ksp_type": "fgmres", "ksp_rtol": 1e-10, "ksp_atol": 1e-30, "ksp_max_it": 200,
               "pc_type": "fieldsplit", "pc_fieldsplit_type": "schur",
               "pc_fieldsplit_schur_fact_type": "full", "pc_fieldsplit_schur_precondition": "selfp",
               "fieldsplit_s_ksp_type": "preonly", "fieldsplit_s_pc_type": "bjacobi",
               "fieldsplit_s_sub_pc_type": "ilu",
-              "fieldsplit_v_ksp_type": "gmres", "fieldsplit_v_ksp_rtol": 1e-4,
-              "fieldsplit_v_pc_type": "hypre"}
+              "fieldsplit_v_ksp_type": "gmres", "fieldsplit_v_ksp_rtol": 1e-5, "fieldsplit_v_pc_type": "bjacobi",
+              "fieldsplit_v_sub_pc_type": "ilu"}
+
+
+def global_options(options: dict) -> None:
+    """Put solver options in PETSc's database under gsh_ for the whole process.
+
+    NonlinearSolver removes the options it inserts right after setFromOptions, before PETSc
+    reads the sub-solver options at setup (fieldsplit_*, sub_pc_type, MUMPS ICNTL); options
+    already in the database are left there, so this is how the benchmarks pass them.
+    """
+    opts = PETSc.Options()
+    for key, value in options.items():
+        opts["gsh_" + key] = value
 
 
 def block_index_sets(model: GSHModel) -> list[tuple[str, PETSc.IS]]:

@@ -44,9 +44,11 @@ import common as c  # noqa: E402
 STEP = str(HERE / "step.py")
 
 
-def step_run(dofs: float, solver: str, steps: int, ranks: int = 1, plain: bool = False) -> dict:
+def step_run(dofs: float, solver: str, steps: int, ranks: int = 1, plain: bool = False,
+             options: dict | None = None) -> dict:
     """One step.py measurement in a subprocess."""
     args = [STEP, "--dofs", f"{dofs:g}", "--solver", solver, "--steps", str(steps)]
+    args += [f"--option={k}={v}" for k, v in (options or {}).items()]
     return c.run_json_subprocess(args + (["--plain"] if plain else []), ranks=ranks)
 
 
@@ -62,13 +64,21 @@ def fig_newton(q: bool) -> dict:
     return dict(scene=newton.scene_iterations(), hard_start=newton.convergence_demo())
 
 
+MPI_VARIANTS = {"lu": ("lu", {}),                                   # the package default
+                "lu_distributed_rhs": ("lu", {"mat_mumps_icntl_20": 10}),  # MUMPS distributed RHS
+                "fieldsplit": ("fieldsplit", {})}
+
+
 def fig_mpi(q: bool) -> dict:
-    """Same 2D scene on 1 and 2 ranks."""
-    dofs = 5e4 if q else 2.5e5
-    one = step_run(dofs, "lu", 10, ranks=1)
-    two = step_run(dofs, "lu", 10, ranks=2)
-    return dict(dofs=one["dofs"], one=one, two=two, speedup=one["later_s"] / two["later_s"],
-                speedup_first=one["first_s"] / two["first_s"])
+    """Same 2D scene on 1 and 2 ranks, for the default LU and two alternatives."""
+    dofs = 5e4 if q else 2e5
+    out = {}
+    for name, (solver, options) in MPI_VARIANTS.items():
+        one = step_run(dofs, solver, 10, ranks=1, options=options)
+        two = step_run(dofs, solver, 10, ranks=2, options=options)
+        out[name] = dict(dofs=one["dofs"], one=one, two=two, speedup=one["later_s"] / two["later_s"],
+                         speedup_first=one["first_s"] / two["first_s"])
+    return out
 
 
 def fig_size(q: bool) -> dict:
@@ -100,7 +110,7 @@ def fig_wp(q: bool) -> dict:
     import work_precision as wp
     configs = [("be", 1), ("cn", 2), ("bdf2", 2), ("bdf2", 3)] if q else \
         [("be", 1), ("be", 2), ("cn", 1), ("cn", 2), ("cn", 3), ("bdf2", 2), ("bdf2", 3)]
-    return wp.figure(configs, levels=4 if q else 6)
+    return wp.figure(configs, levels=6 if q else 9)
 
 
 def fig_jit(q: bool) -> dict:
@@ -148,9 +158,10 @@ def table(res: dict) -> list[tuple[str, str, str, str]]:
             f"{_f(h['observed_order_median'])}; residuals " + ", ".join(f"{x:.1e}" for x in h["example_residuals"]),
             h["observed_order_median"] >= 1.8)
     if "mpi" in f:
-        m = f["mpi"]
-        row(f"MPI speed-up, 2 ranks / 1 ({m['dofs']} DOFs, later step)", ">= 1.6",
-            f"{_f(m['speedup'])} (first step {_f(m['speedup_first'])})", m["speedup"] >= 1.6)
+        for name, m in f["mpi"].items():
+            row(f"MPI speed-up 2 ranks / 1, {name} ({m['dofs']} DOFs, later step)", ">= 1.6",
+                f"{_f(m['speedup'])} ({_f(m['one']['later_s'] * 1e3)} ms / {_f(m['two']['later_s'] * 1e3)} ms; "
+                f"first step {_f(m['speedup_first'])})", m["speedup"] >= 1.6)
     if "size" in f:
         for solver, s in f["size"].items():
             lo, hi = s["rows"][0], s["rows"][-1]
@@ -165,7 +176,8 @@ def table(res: dict) -> list[tuple[str, str, str, str]]:
         w = f["wp"]
         row(f"work precision at error {w['target_error']:g}: BE P1 / best ({w['best']})", ">= 10",
             f"{_f(w['speedup'])} ({_f(w['be_p1_time_s'])} s / {_f(w['best_time_s'])} s"
-            f"{', BE extrapolated' if w['be_p1_extrapolated'] else ''})", w["speedup"] >= 10)
+            f"{', BE extrapolated' if w['be_p1_extrapolated'] else ''}"
+            f"{', best extrapolated' if w['best_extrapolated'] else ''})", w["speedup"] >= 10)
     if "jit" in f:
         j = f["jit"]
         row("JIT: cold / warm cache (2D scene built, one step)", "(reported); each form once",

@@ -29,7 +29,8 @@ def later(times: list[float], skip: int = 3) -> float:
     return float(np.median(times[skip:]))
 
 
-def measure(dofs: float, solver: str, steps: int, plain: bool, degree: int = 2) -> dict:
+def measure(dofs: float, solver: str, steps: int, plain: bool, degree: int = 2,
+            extra: dict | None = None) -> dict:
     """Build the scene, step it, and return the timings."""
     comm = MPI.COMM_WORLD
     t0 = time.perf_counter()
@@ -37,13 +38,14 @@ def measure(dofs: float, solver: str, steps: int, plain: bool, degree: int = 2) 
     t_mesh = time.perf_counter() - t0
     t0 = time.perf_counter()
     model = c.gsh_model_2d(mesh, facets, degree)
-    stepper = c.gsh_stepper(model, SOLVERS[solver])
+    c.global_options(dict(SOLVERS[solver], **(extra or {})))
+    stepper = c.gsh_stepper(model, {})
     if solver == "fieldsplit":
         c.use_fieldsplit(stepper.solver, model)
     t_setup = time.perf_counter() - t0
     dt = c.stable_dt(h)
     n = c.dofs_of(model.W)
-    twin = c.PlainElastodynamics(model, dt, SOLVERS[solver]) if plain else None
+    twin = c.PlainElastodynamics(model, dt, {}) if plain else None
     if twin is not None and solver == "fieldsplit":
         c.use_fieldsplit(twin.solver, model)
 
@@ -89,8 +91,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=12)
     ap.add_argument("--degree", type=int, default=2)
     ap.add_argument("--plain", action="store_true")
+    ap.add_argument("--option", action="append", default=[], help="extra PETSc option key=value (gsh_ prefix)")
     a = ap.parse_args()
-    res = measure(a.dofs, a.solver, a.steps, a.plain, a.degree)
+    res = measure(a.dofs, a.solver, a.steps, a.plain, a.degree, dict(o.split("=", 1) for o in a.option))
     if MPI.COMM_WORLD.rank == 0:
         print(json.dumps(res), flush=True)
 

@@ -56,7 +56,8 @@ def figure(configs: list[tuple[str, int]], levels: int, target: float = 1e-6) ->
     be = next(r for r in table if (r["integrator"], r["degree"]) == ("be", 1))
     best = min(table, key=lambda r: r["time_at_target_s"])
     return dict(target_error=target, configs=table, best=f"{best['integrator']} P{best['degree']}",
-                best_time_s=best["time_at_target_s"], be_p1_time_s=be["time_at_target_s"],
+                best_time_s=best["time_at_target_s"], best_extrapolated=best["extrapolated"],
+                be_p1_time_s=be["time_at_target_s"],
                 be_p1_extrapolated=be["extrapolated"],
                 speedup=be["time_at_target_s"] / best["time_at_target_s"])
 
