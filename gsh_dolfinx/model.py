@@ -97,6 +97,7 @@ class ModelSpec:
     Delta0: float
     T_a: float
     degree: int = 2
+    quadrature_degree: int | None = None             # default 2 degree: exact for the mass terms
     facet_tags: MeshTags | None = None
     T0: float | None = None                          # initial T_g (default T_a)
     shear0: Callable[[np.ndarray], np.ndarray] | None = None   # x -> (n_shear, n_points)
@@ -153,6 +154,12 @@ class GSHModel:
                              "solve the velocity")
         self.terms = self._acting_terms(spec)
         self.mesh = spec.mesh
+        # UFL estimates degrees of 40-80 for sqrt(Delta), Delta^0.15 and the contact branch:
+        # the nonlinear integrands are integrated at a fixed degree instead.
+        q = spec.quadrature_degree or 2 * spec.degree
+        self.dx = ufl.Measure("dx", domain=self.mesh, metadata={"quadrature_degree": q})
+        self.ds = ufl.Measure("ds", domain=self.mesh, subdomain_data=spec.facet_tags,
+                              metadata={"quadrature_degree": q})
         self.tdim = spec.mesh.topology.dim
         self._build_space()
         self.w = fem.Function(self.W, name="state")
@@ -333,7 +340,7 @@ class GSHModel:
     # ----- the balance equations as M d_t y = F(y) -----
     def _mass(self, st: State, rate: list, tests: dict):
         """M d_t y, with d_t y the list of rates of the mixed blocks."""
-        f, dx = self.spec.fields, ufl.dx
+        f, dx = self.spec.fields, self.dx
         r = dict(zip(self.blocks, rate))
         form = 0
         if f.velocity:
@@ -350,7 +357,7 @@ class GSHModel:
 
     def _flux(self, st: State, tests: dict, old: bool, weight):
         """weight * F(y) of M d_t y = F(y), from the weak forms in GSH_MODEL.md."""
-        f, dx, p = self.spec.fields, ufl.dx, self.p
+        f, dx, p = self.spec.fields, self.dx, self.p
         form = 0
         if f.velocity:   # int rho v_t.w = int sigma:grad w + int rho g.w + int_Gamma t.w
             w = tests["v"]
@@ -358,7 +365,7 @@ class GSHModel:
             if self.has("gravity"):
                 form += st.rho * ufl.inner(self.gravity, w) * dx
             if self.spec.tractions:
-                ds = ufl.Measure("ds", domain=self.mesh, subdomain_data=self.spec.facet_tags)
+                ds = self.ds
                 tractions = self.traction_old if old else self.traction_new
                 form += sum(ufl.inner(t, w) * ds(k) for k, t in tractions.items())
         one_minus_alpha = 1 - self.softening(st)
@@ -398,7 +405,7 @@ class GSHModel:
         form = 0
         for sc, target, q in zip(self.spec.stress_control, self.control_target, tests["control"]):
             S = ufl.as_matrix(np.asarray(sc.stress, dtype=float).tolist())
-            form += (ufl.inner(S, sigma) - target) / sc.scale * q * ufl.dx
+            form += (ufl.inner(S, sigma) - target) / sc.scale * q * self.dx
         return form
 
     # ----- boundary and time-dependent data -----

@@ -145,8 +145,10 @@ class StaticSolver:
         self.U = fem.Function(self.V, name="U")
         self.w = ufl.TestFunction(self.V)
         self.weight = volume_weight(mesh, pb.axisymmetric)
-        self.dx = ufl.dx(domain=mesh)
-        self.ds = ufl.Measure("ds", domain=mesh, subdomain_data=pb.facet_tags)
+        # a fixed degree: UFL's estimate for the energy-derived stress runs to 40 and beyond
+        q = {"quadrature_degree": 2 * pb.degree + (1 if pb.axisymmetric else 0)}
+        self.dx = ufl.dx(domain=mesh, metadata=q)
+        self.ds = ufl.Measure("ds", domain=mesh, subdomain_data=pb.facet_tags, metadata=q)
         self.g_vec = ufl.as_vector([0.0, -pb.gravity])
         self.bcs = self._dirichlet()
         Delta_ref = th.isotropic_compression(pb.stress_scale, pb.rho, pb.params)
