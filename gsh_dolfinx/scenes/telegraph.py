@@ -416,7 +416,7 @@ def self_heating(opts: Options, p: Parameters, out_dir, log=print, comm: MPI.Com
     q = np.pi / opts.length
     spec = ModelSpec(mesh=mesh, facet_tags=facets, fields=Fields(velocity=("y",), shear=("xy",), temperature=True),
                      terms=TERMS | {"viscosity"}, params=p, rho0=rho, Delta0=Delta0, T_a=T_a,
-                     degree=opts.degree, shear0=lambda x: np.cos(q * x[0]),
+                     degree=opts.degree, shear0=lambda x: amplitude * np.cos(q * x[0]),
                      velocity_bcs=[VelocityBC("y", geometry.BOUNDARY["left"]),
                                    VelocityBC("y", geometry.BOUNDARY["right"])])
     cn = scheme("cn")
@@ -434,13 +434,8 @@ def self_heating(opts: Options, p: Parameters, out_dir, log=print, comm: MPI.Com
     dt = 2 * np.pi / (omega * opts.steps_per_period)
     n_steps = int(3 * opts.steps_per_period)              # three periods
     rows, curves = [], []
-    strain_block = model.block("strain")
     for amplitude in (1e-6, 1e-4, 3e-4, 1e-3):         # u_s/Delta0 up to 1.1, inside yield (1.83)
-        model.initial_state()
-        s0 = model.w.sub(strain_block)
-        s0.interpolate(lambda x: amplitude * np.cos(q * x[0]))
-        model.w.x.scatter_forward()
-        model.w1.x.array[:] = model.w.x.array
+        model.initial_state()                          # shear0 reads the loop's amplitude
         stepper.reset()
         E, D, Tm = [energy()], [dissipation()], [T_max() / opts.length]
 
