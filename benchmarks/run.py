@@ -64,20 +64,28 @@ def fig_newton(q: bool) -> dict:
     return dict(scene=newton.scene_iterations(), hard_start=newton.convergence_demo())
 
 
-MPI_VARIANTS = {"lu": ("lu", {}),                                   # the package default
-                "lu_distributed_rhs": ("lu", {"mat_mumps_icntl_20": 10}),  # MUMPS distributed RHS
-                "fieldsplit": ("fieldsplit", {})}
+# (solver, extra options, repetitions): the package default LU, and the fieldsplit path
+MPI_VARIANTS = {"lu": ("lu", {}, 3), "fieldsplit": ("fieldsplit", {}, 1)}
 
 
 def fig_mpi(q: bool) -> dict:
-    """Same 2D scene on 1 and 2 ranks, for the default LU and two alternatives."""
+    """Same 2D scene on 1 and 2 ranks; 1- and 2-rank runs alternate, the fastest of each is kept.
+
+    The two runs are separate processes, so the machine's load can change between them; the
+    minimum over alternating repetitions is the figure least affected by other processes.
+    """
     dofs = 5e4 if q else 2e5
     out = {}
-    for name, (solver, options) in MPI_VARIANTS.items():
-        one = step_run(dofs, solver, 10, ranks=1, options=options)
-        two = step_run(dofs, solver, 10, ranks=2, options=options)
+    for name, (solver, options, reps) in MPI_VARIANTS.items():
+        runs = {1: [], 2: []}
+        for _ in range(1 if q else reps):
+            for ranks in (1, 2):
+                runs[ranks].append(step_run(dofs, solver, 10, ranks=ranks, options=options))
+        one = min(runs[1], key=lambda r: r["later_s"])
+        two = min(runs[2], key=lambda r: r["later_s"])
         out[name] = dict(dofs=one["dofs"], one=one, two=two, speedup=one["later_s"] / two["later_s"],
-                         speedup_first=one["first_s"] / two["first_s"])
+                         speedup_first=one["first_s"] / two["first_s"],
+                         later_s_all={k: [r["later_s"] for r in v] for k, v in runs.items()})
     return out
 
 
