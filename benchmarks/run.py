@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/run.py [--quick] [--only ratio,newton,mpi,size,wp,jit,profile]
                                        [--package DIR]
+    BENCH_QUICK=1 make bench             (the same as --quick)
 
 Writes benchmarks/results.json (all numbers, the machine, the load average at start and end)
 and benchmarks/results.md (the table the README quotes). Sizes are measured in subprocesses
@@ -25,7 +26,8 @@ HERE = Path(__file__).resolve().parent
 
 def _args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="small sizes, a few minutes")
+    ap.add_argument("--quick", action="store_true", default=os.environ.get("BENCH_QUICK", "") not in ("", "0"),
+                    help="small sizes, a few minutes (also BENCH_QUICK=1)")
     ap.add_argument("--only", default="", help="comma-separated subset of figures")
     ap.add_argument("--package", default="", help="directory holding another gsh_dolfinx copy")
     ap.add_argument("--out", default=str(HERE), help="directory of results.json and results.md")
