@@ -101,7 +101,7 @@ def test_same_numbers_on_one_and_two_ranks():
 
 def test_travelling_pulse(tmp_path):
     """Pulse speed c and decay length 2c/(lambda T_a), on a coarse run."""
-    opts = tg.Options(cells=16, steps_per_period=400.0, output_every=10**6)
+    opts = tg.Options(cells=16, pulse_steps=50.0, output_every=10**6)
     r = tg.travelling_pulse(opts, P, tmp_path, log=lambda *a: None)
     # peak tracking on the DG dof grid (h = 2 m/256) over 1.4 m: speed to ~0.5 %; the decay
     # length is fitted over a decay of e^-1.4 of the peak, to a few per cent at this resolution
@@ -119,7 +119,7 @@ def test_self_heating_wave(tmp_path):
     about 1.2e-3 at the 400 used here. 2e-3 leaves margin; leaving out the relaxation
     term -lambda T_g pi:u*, which carries nearly all of D, would miss by 100 %.
     """
-    opts = tg.Options(cells=16, steps_per_period=400.0)
+    opts = tg.Options(cells=16, steps_per_period=1200.0)       # 400 steps per period of the mode
     rows = tg.self_heating(opts, P, tmp_path, log=lambda *a: None)["self_heating"]
     for r in rows:
         assert r["energy_balance_rel_error"] < 2e-3

@@ -48,17 +48,18 @@ class Options:
     cells: int = setting(48, "cells of the gmsh interval", 2, 100000)
     degree: int = setting(2, "velocity degree k (strain DG k-1)", 1, 4)
     integrator: str = setting("bdf2", "time integrator", choices=("be", "cn", "bdf2"))
-    steps_per_period: float = setting(800.0, "time steps per 2 pi / |omega| of the fastest measured root",
+    steps_per_period: float = setting(600.0, "time steps per 2 pi / |omega| of the fastest measured root",
                                       10.0, 1e6)
     pressure: float = setting(5e4, "isotropic elastic prestress P_Delta [Pa]", 0.0, 1e8, lo_open=True)
     temperatures: str = setting("1e-6,1e-3,1e-2,2e-2,0.2",
                                 "comma-separated ambient T_a [-]: underdamped to diffusive")
     modes: str = setting("1,2,3", "comma-separated mode numbers m (q = m pi / L)")
     amplitude: float = setting(1e-9, "initial shear strain amplitude per mode", 0.0, 1e-6, lo_open=True)
-    periods: float = setting(2.0, "run length in periods (or e-folding times x 2 pi) of the slowest root",
+    periods: float = setting(1.5, "run length in periods (or e-folding times x 2 pi) of the slowest root",
                              0.5, 100.0)
     pulse: bool = setting(True, "also run a travelling pulse and measure its speed and decay length",
                           choices=(True, False))
+    pulse_steps: float = setting(100.0, "time steps per period 2 pi width/c of the pulse", 10.0, 1e6)
     pulse_T_a: float = setting(3e-3, "ambient T_a of the pulse run", 0.0, 1.0)
     output_every: int = setting(25, "write XDMF fields of the pulse run every N steps", 1, 10**9)
     self_heating: bool = setting(True, "also solve the T_g balance: a strong wave heats the medium and "
@@ -255,7 +256,7 @@ def travelling_pulse(opts: Options, p: Parameters, out_dir, log=print, comm: MPI
         peaks.append(value)
         if step % opts.output_every == 0:
             writer.write(t)
-    dt = 2 * np.pi / (opts.steps_per_period / 8 * c / width)
+    dt = 2 * np.pi / (opts.pulse_steps * c / width)
     t_end = (length - 2 * x0) / c
     writer.write(0.0)
     observe(0.0, 1)
@@ -431,8 +432,8 @@ def self_heating(opts: Options, p: Parameters, out_dir, log=print, comm: MPI.Com
     T_max = integral(st.T, mesh)
     c = th.telegraph_speed(Delta0, T_a, rho, p)
     omega = c * q
-    dt = 2 * np.pi / (omega * opts.steps_per_period)
-    n_steps = int(3 * opts.steps_per_period)              # three periods
+    dt = 2 * np.pi / (omega * opts.steps_per_period / 3)
+    n_steps = int(2 * opts.steps_per_period / 3)          # two periods
     rows, curves = [], []
     for amplitude in (1e-6, 1e-4, 3e-4, 1e-3):         # u_s/Delta0 up to 1.1, inside yield (1.83)
         model.initial_state()                          # shear0 reads the loop's amplitude
