@@ -67,13 +67,16 @@ def scene_2d() -> dict:
 
 def scene_telegraph() -> dict:
     """The telegraph scene with small options: sweep, pulse with XDMF output, work precision."""
+    import dataclasses
     import tempfile
     from pathlib import Path
 
     from gsh_dolfinx.params import Parameters
     from gsh_dolfinx.scenes import telegraph
-    opts = telegraph.Options(cells=16, temperatures="1e-3,0.2", modes="1,2", steps_per_period=100.0,
-                             periods=1.0, pulse_steps=20.0, output_every=50)
+    small = dict(cells=16, temperatures="1e-3,0.2", modes="1,2", steps_per_period=100.0, periods=1.0,
+                 pulse_steps=20.0, output_every=50)
+    known = {f.name for f in dataclasses.fields(telegraph.Options)}
+    opts = telegraph.Options(**{k: v for k, v in small.items() if k in known})
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as out:
         telegraph.run(opts, Parameters(), Path(out), log=lambda *a: None)

@@ -257,7 +257,8 @@ def main() -> None:
         try:
             res["figures"][name] = FIGURES[name](ARGS.quick)
         except Exception as err:           # one failing figure must not lose the others
-            res["errors"][name] = str(err).splitlines()[0][:300] if str(err) else type(err).__name__
+            lines = [ln for ln in str(err).splitlines() if ln.strip()] or [type(err).__name__]
+            res["errors"][name] = (lines[0][:200] + (" ... " + lines[-1][:300] if len(lines) > 1 else ""))
             c.rank0(f"  failed: {err}")
         c.rank0(f"  {time.perf_counter() - t1:.0f} s")
     res["wall_s"] = time.perf_counter() - t0
