@@ -88,9 +88,15 @@ def bump(x: np.ndarray) -> np.ndarray:
 
 
 def gsh_model_2d(mesh, facets, degree: int = 2, integrator: str = "bdf2") -> GSHModel:
-    """The 2D linear GSH scene (telegraph in a plane), v = 0 on the left and right sides."""
+    """The 2D linear GSH scene (telegraph in a plane) in a closed box: v = 0 on all four sides.
+
+    The box is closed because the isotropic prestress P_Delta would push a free side outwards
+    (nothing balances it there) and, Delta being held, the shear strain that the expansion
+    builds up grows past the Coulomb yield limit, where the energy is no longer convex.
+    """
     p, Delta0, _ = material()
-    bcs = [VelocityBC(c, geometry.BOUNDARY[side]) for c in ("x", "y") for side in ("left", "right")]
+    bcs = [VelocityBC(c, geometry.BOUNDARY[side]) for c in ("x", "y")
+           for side in ("left", "right", "bottom", "top")]
     spec = ModelSpec(mesh=mesh, facet_tags=facets, fields=FIELDS_2D, terms=TERMS_2D, params=p,
                      rho0=p.rho_ref, Delta0=Delta0, T_a=T_AMBIENT, degree=degree, shear0=bump,
                      velocity_bcs=bcs)

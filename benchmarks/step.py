@@ -64,6 +64,9 @@ def measure(dofs: float, solver: str, steps: int, plain: bool, degree: int = 2,
     comm.barrier()
     last[0] = time.perf_counter()
     stepper.run(steps * dt * (1 + 1e-13), dt, on_step=on_step)   # exactly `steps` steps of dt
+    finite = comm.allreduce(bool(np.isfinite(model.w.x.array).all()), op=MPI.LAND)
+    if not finite:
+        raise RuntimeError("the 2D scene's state is no longer finite: the timings would be of NaNs")
     gsh_times = _slowest(gsh_times, comm)
     plain_times = _slowest(plain_times, comm)
     out = dict(dofs=n, ranks=comm.size, solver=solver, degree=degree, h=h, dt=dt, steps=steps,
