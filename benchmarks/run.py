@@ -67,7 +67,7 @@ def fig_newton(q: bool) -> dict:
 
 
 # (solver, extra options, repetitions): the package default LU, and the fieldsplit path
-MPI_VARIANTS = {"lu": ("lu", {}, 3), "fieldsplit": ("fieldsplit", {}, 1)}
+MPI_VARIANTS = {"lu": ("lu", {}, 3), "fieldsplit": ("fieldsplit", {}, 2)}
 
 
 def fig_mpi(q: bool) -> dict:
@@ -209,9 +209,10 @@ def table(res: dict) -> list[tuple[str, str, str, str]]:
 WHY = {
     "MPI speed-up 2 ranks / 1, lu": "a reused-LU step is mostly MUMPS triangular solves, which scale "
     "1.3-1.6x on 2 ranks here (assembly scales); MUMPS ordering and distributed-RHS options gave no "
-    "clear gain; the fieldsplit path scales better but costs several times more per step",
-    "MPI speed-up 2 ranks / 1, fieldsplit": "measured under load from other processes (see the load "
-    "average); 1.8-2.1x when the machine was quiet",
+    "clear gain",
+    "MPI speed-up 2 ranks / 1, fieldsplit": "1.2-1.3x in repeated runs: the outer iterations rise from 2 "
+    "to 2-3 with two block-Jacobi blocks, and the inner Schur solves are bound by memory bandwidth, "
+    "which the two ranks share",
 }
 
 
