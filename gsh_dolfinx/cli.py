@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 
 from mpi4py import MPI
@@ -12,8 +13,9 @@ from .compat import quiet_jit
 from .params import Parameters, markdown_table
 from .runner import configure, rank0_print, run_scene
 from .scenes import SCENES, fields_and_terms_table
+from .scenes import get as get_scene
 from .timeint import Interrupted, StepFailure, TimeStepper
-from .validation import ParameterError
+from .validation import ParameterError, allowed
 
 
 def _settings(pairs: list[str]) -> dict[str, str]:
@@ -34,6 +36,8 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     sc = sub.add_parser("scenes", help="list the shipped scenes")
     sc.add_argument("--markdown", action="store_true", help="print the fields-and-terms table")
+    o = sub.add_parser("options", help="list a scene's options: default, allowed range, meaning")
+    o.add_argument("scene")
     p = sub.add_parser("params", help="print the default material parameters as TOML")
     p.add_argument("--markdown", action="store_true", help="print the README table instead")
     r = sub.add_parser("run", help="run a scene")
@@ -46,6 +50,16 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--checkpoint-every", type=int, default=0, metavar="N",
                    help="write OUT/checkpoint.h5 every N time steps (always on SIGINT/SIGTERM)")
     return ap
+
+
+def options_table(scene_name: str) -> str:
+    """One line per option of a scene: name = default, allowed range, meaning."""
+    scene = get_scene(scene_name)
+    lines = []
+    for f in dataclasses.fields(scene.Options):
+        rule = "text" if isinstance(f.default, str) and not f.metadata.get("choices") else allowed(f.name, f.metadata)
+        lines.append(f"{f.name:<18} = {repr(f.default):<28} # {rule}; {f.metadata['doc']}")
+    return "\n".join(lines) + "\n"
 
 
 def split_petsc_options(argv: list[str]) -> tuple[dict[str, str], list[str]]:
@@ -76,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "scenes":
             for name, scene in SCENES.items():
                 print(f"{name:14s} {scene.SUMMARY}")
+            return 0
+        if args.command == "options":
+            print(options_table(args.scene), end="")
             return 0
         if args.command == "params":
             print(markdown_table() if args.markdown else Parameters().to_toml(), end="")
