@@ -138,7 +138,18 @@ def fig_profile(q: bool) -> dict:
     return profile_steps.figure(3e4 if q else 1e5)
 
 
-FIGURES = dict(ratio=fig_ratio, newton=fig_newton, mpi=fig_mpi, size=fig_size, wp=fig_wp, jit=fig_jit,
+def fig_lu_package(q: bool) -> dict:
+    """PETSc's own LU against MUMPS, serial: the 1D telegraph run and the 2D scene at 3e4 DOFs."""
+    import lu_package
+    out = dict(telegraph_1d=lu_package.figure())
+    runs = {k: [step_run(3e4, "lu", 12, options={"pc_factor_mat_solver_type": k})["later_s"]
+                for _ in range(1 if q else 2)] for k in lu_package.PACKAGES}
+    out["scene_2d"] = dict(later_s={k: min(v) for k, v in runs.items()},
+                           speedup=min(runs["mumps"]) / min(runs["petsc"]))
+    return out
+
+
+FIGURES = dict(ratio=fig_ratio, lu_package=fig_lu_package, newton=fig_newton, mpi=fig_mpi, size=fig_size, wp=fig_wp, jit=fig_jit,
                profile=fig_profile)
 
 
@@ -167,6 +178,12 @@ def table(res: dict) -> list[tuple[str, str, str, str]]:
         row("Newton convergence order (hard start, median)", "quadratic (~2)",
             f"{_f(h['observed_order_median'])}; residuals " + ", ".join(f"{x:.1e}" for x in h["example_residuals"]),
             h["observed_order_median"] >= 1.8)
+    if "lu_package" in f:
+        lp = f["lu_package"]
+        t1, t2 = lp["telegraph_1d"], lp["scene_2d"]
+        row("serial LU: MUMPS / PETSc's own LU, time per step (proposed default)", "(reported)",
+            f"1D telegraph ({t1['cells']} cells): {_f(t1['speedup'])} ({_f(t1['per_step_s']['mumps'] * 1e3)} ms / "
+            f"{_f(t1['per_step_s']['petsc'] * 1e3)} ms); 2D scene 3e4 DOFs: {_f(t2['speedup'])}", True)
     if "mpi" in f:
         for name, m in f["mpi"].items():
             row(f"MPI speed-up 2 ranks / 1, {name} ({m['dofs']} DOFs, later step)", ">= 1.6",
