@@ -15,7 +15,6 @@ import platform
 import resource
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -47,9 +46,6 @@ WIDTH, HEIGHT = 2.0, 1.0
 DOFS_PER_CELL = {1: 2 * 0.5 + 3, 2: 2 * 2.0 + 9, 3: 2 * 4.5 + 18}
 
 LU = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
-# The step matrix is mass dominated (small dt): block Jacobi with ILU(0) blocks, GMRES.
-ITERATIVE = {"ksp_type": "gmres", "pc_type": "bjacobi", "sub_pc_type": "ilu",
-             "ksp_rtol": 1e-10, "ksp_atol": 1e-30, "ksp_max_it": 500}
 
 
 def rank0(*args) -> None:
@@ -159,18 +155,6 @@ class PlainElastodynamics:
             raise RuntimeError(f"plain elastodynamics step failed (reason {stats.reason})")
         self.w2.x.array[:] = self.w1.x.array
         self.w1.x.array[:] = self.w.x.array
-
-
-def time_steps(step, n: int, comm=MPI.COMM_WORLD) -> list[float]:
-    """Wall time of each of n calls of step(), the slowest rank's."""
-    out = []
-    for _ in range(n):
-        comm.barrier()
-        t0 = time.perf_counter()
-        step()
-        comm.barrier()
-        out.append(comm.allreduce(time.perf_counter() - t0, op=MPI.MAX))
-    return out
 
 
 def peak_rss_mb() -> float:
