@@ -188,7 +188,9 @@ def table(res: dict) -> list[tuple[str, str, str, str]]:
         for name, m in f["mpi"].items():
             row(f"MPI speed-up 2 ranks / 1, {name} ({m['dofs']} DOFs, later step)", ">= 1.6",
                 f"{_f(m['speedup'])} ({_f(m['one']['later_s'] * 1e3)} ms / {_f(m['two']['later_s'] * 1e3)} ms; "
-                f"first step {_f(m['speedup_first'])})", m["speedup"] >= 1.6)
+                f"first step {_f(m['speedup_first'])}; all runs: 1 rank "
+                + ", ".join(_f(x * 1e3) for x in m["later_s_all"]["1"]) + " ms, 2 ranks "
+                + ", ".join(_f(x * 1e3) for x in m["later_s_all"]["2"]) + " ms)", m["speedup"] >= 1.6)
     if "size" in f:
         for solver, s in f["size"].items():
             lo, hi = s["rows"][0], s["rows"][-1]
