@@ -21,6 +21,7 @@ what the user gave on the command line stays there and wins.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import dolfinx.fem.petsc as fem_petsc
@@ -91,8 +92,13 @@ class NonlinearSolver:
         self.snes.setJacobian(self._jacobian, self.A)
         self._configure()
 
-    def _configure(self) -> None:
-        """Apply defaults and options under the command line's, without leaving them in the database."""
+    @contextmanager
+    def _options(self):
+        """This solver's defaults and options in PETSc's database, under the command line's, while PETSc reads them.
+
+        Some are read only when the solver is set up inside SNESSolve (fieldsplit sub-solvers,
+        MUMPS controls), so solve() holds them too; afterwards they are removed again.
+        """
         opts = PETSc.Options()
         inserted = []
         for key, value in self._settings.items():
@@ -100,11 +106,16 @@ class NonlinearSolver:
                 opts[PREFIX + key] = value
                 inserted.append(PREFIX + key)
         try:
-            self.snes.setFromOptions()
-            self.snes.getKSP().setFromOptions()
+            yield
         finally:
             for name in inserted:
                 opts.delValue(name)
+
+    def _configure(self) -> None:
+        """Apply defaults and options under the command line's, without leaving them in the database."""
+        with self._options():
+            self.snes.setFromOptions()
+            self.snes.getKSP().setFromOptions()
 
     def bound_below(self, dofs: np.ndarray, value: float = 0.0) -> bool:
         """Keep the unknowns at these owned local indices >= value (SNES VI); False if not applied.
@@ -187,7 +198,8 @@ class NonlinearSolver:
         petsc_vec(self.w).copy(self.x)
         if self.lower is not None:                 # a VI solver needs a feasible initial guess
             self.x.pointwiseMax(self.x, self.lower)
-        self.snes.solve(None, self.x)
+        with self._options():                 # sub-solvers read theirs at setup
+            self.snes.solve(None, self.x)
         reason = self.snes.getConvergedReason()
         stats = SolveStats(reason > 0, reason, self.snes.getIterationNumber(),
                            self.snes.getLinearSolveIterations())
