@@ -181,7 +181,7 @@ def table(res: dict) -> list[tuple[str, str, str, str]]:
     if "lu_package" in f:
         lp = f["lu_package"]
         t1, t2 = lp["telegraph_1d"], lp["scene_2d"]
-        row("serial LU: MUMPS / PETSc's own LU, time per step (proposed default)", "(reported)",
+        row("serial LU: MUMPS (default) / PETSc's own LU (-gsh_pc_factor_mat_solver_type petsc), time per step", "(reported)",
             f"1D telegraph ({t1['cells']} cells): {_f(t1['speedup'])} ({_f(t1['per_step_s']['mumps'] * 1e3)} ms / "
             f"{_f(t1['per_step_s']['petsc'] * 1e3)} ms); 2D scene 3e4 DOFs: {_f(t2['speedup'])}", True)
     if "mpi" in f:
