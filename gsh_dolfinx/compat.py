@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import logging
 
-import numpy as np
 import ufl
 from dolfinx import fem
 
@@ -48,15 +47,3 @@ def expression(expr: ufl.core.expr.Expr, V: fem.FunctionSpace) -> fem.Expression
 def petsc_vec(u: fem.Function):
     """The PETSc vector behind a Function (0.5: u.vector; 0.9: u.x.petsc_vec)."""
     return u.vector
-
-
-def scatter_forward(u: fem.Function) -> None:
-    """Update ghost values of a Function from their owners."""
-    u.x.scatter_forward()
-
-
-def owned_array(u: fem.Function) -> np.ndarray:
-    """The owned (non-ghost) entries of a Function's array."""
-    im = u.function_space.dofmap.index_map
-    bs = u.function_space.dofmap.index_map_bs
-    return u.x.array[: im.size_local * bs]

@@ -55,11 +55,6 @@ def gradient_3d(f: ufl.core.expr.Expr, tdim: int) -> ufl.core.expr.Expr:
     return ufl.as_matrix([[g[i, j] if j < tdim else 0 for j in range(3)] for i in range(3)])
 
 
-def strain_rate(L: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
-    """v_ij = sym(grad v)."""
-    return ufl.sym(L)
-
-
 def shear_rate_tensor(L: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
     """v* = dev sym(grad v)."""
     vij = ufl.sym(L)
