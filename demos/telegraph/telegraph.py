@@ -63,5 +63,5 @@ if "pulse" in summary:
     say(f"pulse: speed {pulse['speed_measured']:.2f} m/s against c = {pulse['speed_theory']:.2f} m/s, "
         f"decay length {pulse['decay_length_measured']:.3f} m against 2c/(lambda T_a) = "
         f"{pulse['decay_length_theory']:.3f} m")
-say(f"figures: {args.out}/dispersion.png, {args.out}/work_precision.png; fields: {args.out}/*.xdmf "
+say(f"figures: {args.out}/dispersion.png, self_heating.png, work_precision.png; fields: {args.out}/*.xdmf "
     f"(ParaView); numbers: {args.out}/summary.json")
